@@ -1,0 +1,70 @@
+"""Fixed-rate down-sampling: the baseline of the paper's compression ablation (5, 10 and 20 Hz).
+
+It keeps the first sample and then each sample at which the elapsed time reaches the next multiple of the period.
+Unlike SQUISH-E it forces nothing else: neither the last sample nor the contact changes, because losing the grasp
+frame between two ticks is exactly the failure the ablation exhibits.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+
+from view_core.errors import SpecError
+from view_core.interfaces import Compressor
+from view_core.model import Trajectory
+from viewil_compress.sed import check_times
+
+__all__ = ["UniformRate", "uniform_rate"]
+
+
+def uniform_rate(times_s: np.ndarray, *, rate_hz: float) -> np.ndarray:
+    """Indices of the samples on a ``rate_hz`` grid: (K,) int64, strictly increasing, the first sample included.
+
+    times_s: (N,) seconds, strictly increasing. A sample "reaches" tick k when its elapsed time is at least
+    k / rate_hz minus half the median sample interval, so timestamp jitter of up to a quarter interval neither
+    drops a tick nor takes the sample before it. After a kept sample the next tick is the first one it has not
+    reached, so a gap in the recording skips the ticks it spans instead of keeping every sample after it.
+    """
+    _check_rate(rate_hz, "uniform_rate")
+    t = check_times("uniform_rate.times_s", times_s)
+    n = t.shape[0]
+    if n <= 1:
+        return np.arange(n, dtype=np.int64)
+    period = 1.0 / rate_hz
+    slack = 0.5 * float(np.median(np.diff(t)))
+    elapsed = (t - t[0]).tolist()
+    kept = [0]
+    tick = 1
+    for i in range(1, n):
+        if elapsed[i] >= tick * period - slack:
+            kept.append(i)
+            tick = math.floor((elapsed[i] + slack) / period) + 1
+    return np.asarray(kept, dtype=np.int64)
+
+
+def _check_rate(rate_hz: float, owner: str) -> None:
+    ok = isinstance(rate_hz, numbers.Real) and not isinstance(rate_hz, bool)
+    if not (ok and math.isfinite(rate_hz) and rate_hz > 0):
+        raise SpecError(f"{owner}.rate_hz: expected a finite number > 0 (Hz), got {rate_hz!r}", key="rate_hz")
+
+
+@dataclass(frozen=True, kw_only=True)
+class UniformRate(Compressor):
+    """Keep one sample per 1 / rate_hz seconds, starting with the first (the ablation's fixed-rate prior).
+
+    rate_hz: the sampling rate, Hz; 10 Hz is the middle of the paper's 5/10/20 Hz sweep (every 2nd frame of a
+    20 Hz demonstration).
+    """
+
+    rate_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check_rate(self.rate_hz, "UniformRate")
+
+    def compress(self, trajectory: Trajectory) -> np.ndarray:
+        """(K,) int64 kept sample indices of ``trajectory``, strictly increasing, the first included."""
+        return uniform_rate(trajectory.times_s, rate_hz=self.rate_hz)

@@ -1,0 +1,205 @@
+"""The grasp-phase searches (paper section 4.3, Algorithm 3) and the formulas they use.
+
+A search proposes one grasp waypoint at a time and is told the grasp reward R there (the reward at row g+1 of the
+grasp plan); the explorer around it decides when the grasp is solved (the robot holds the object at row g+1).
+Both searches start from the prior's grasp point, already tried by the first rollout with reward R_0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from view_core.errors import AskTellOrderError, SpecError
+from view_core.interfaces import Optimizer, Sampler
+from view_core.model import Box
+from viewil_explore._common import OrderGuard
+from viewil_explore.regions import local_box
+
+__all__ = ["BoxGraspSearch", "CVTGraspSearch", "exploit_weights", "explore_probability", "seeded_ask"]
+
+#: makes an optimizer on ``bounds`` whose first ask is ``x0`` (the registry-backed factory of the explorer)
+OptimizerFactory = Callable[[Box, np.ndarray], Optimizer]
+
+
+def explore_probability(alpha: float, sigma_max: float) -> float:
+    """p_explore = clip(alpha / sigma_max, 0, 1); no variation yet (sigma_max = 0) -> 1: nothing to exploit."""
+    if sigma_max <= 0:
+        return 1.0
+    return float(np.clip(alpha / sigma_max, 0.0, 1.0))
+
+
+def exploit_weights(gamma: float, variation: np.ndarray) -> np.ndarray:
+    """Eq. 4: p_i = softmax(gamma * sigma_i), sigma_i = |R_i - R_0| / max_j |R_j - R_0| (all 0 -> uniform)."""
+    v = np.abs(np.asarray(variation, dtype=np.float64))
+    top = float(v.max())
+    sigma = v / top if top > 0 else np.zeros_like(v)
+    z = gamma * sigma
+    w = np.exp(z - z.max())
+    return w / w.sum()
+
+
+def seeded_ask(optimizer: Optimizer, known_x: np.ndarray, known_value: float) -> np.ndarray:
+    """The optimizer's first point worth a rollout.
+
+    A fresh optimizer's first ask is its ``x0`` (the contract); when that is ``known_x``, whose value is already
+    known, it is told at once and asked again, so no rollout repeats a tried point.
+    """
+    x = optimizer.ask()
+    if np.allclose(x, known_x, rtol=0.0, atol=1e-9):
+        optimizer.tell(x, known_value)
+        x = optimizer.ask()
+    return x
+
+
+class CVTGraspSearch:
+    """VIEW's quality-diversity grasp search: high-level CVT regions, low-level local optimisation.
+
+    Each propose draws u from ``rng``: with probability p_explore (``explore_probability(alpha, sigma_max)``,
+    sigma_max = max_i |R_i - R_0| / ``reward_scale`` over visited points) the sampler picks an unvisited
+    centroid; otherwise a visited point is drawn with ``exploit_weights(gamma, R_i - R_0)`` and a local optimizer
+    (``make_optimizer`` on its ``epsilon_m`` box within B, x0 = that point) proposes near it. The local optimizer
+    is kept while the draws keep choosing the same centre and replaced when another is drawn. The local optimizer
+    maximises R (``objective="reward"``, the paper) or |R - R_0| (``"variation"``); a local point whose value beats
+    its centre's joins the visited set as a new candidate centre. Once every centroid is visited, every propose
+    exploits.
+
+    centroids: (M, 3); origin_m: (3,) the prior's grasp point with reward ``origin_reward`` (R_0).
+    """
+
+    def __init__(
+        self,
+        *,
+        box: Box,
+        centroids: np.ndarray,
+        origin_m: np.ndarray,
+        origin_reward: float,
+        reward_scale: float,
+        sampler: Sampler,
+        make_optimizer: OptimizerFactory,
+        rng: np.random.Generator,
+        alpha: float,
+        gamma: float,
+        epsilon_m: float,
+        objective: str = "reward",
+    ) -> None:
+        self.box = box
+        self._unvisited = [np.asarray(c, dtype=np.float64) for c in centroids]
+        self._points = [np.asarray(origin_m, dtype=np.float64)]
+        self._rewards = [float(origin_reward)]
+        self._scale = float(reward_scale)
+        self._sampler = sampler
+        self._make = make_optimizer
+        self._rng = rng
+        self.alpha, self.gamma, self.epsilon_m = float(alpha), float(gamma), float(epsilon_m)
+        self._centre: int | None = None
+        self._local: Optimizer | None = None
+        self._guard = OrderGuard("CVTGraspSearch")
+        self.last_mode: str | None = None
+        if objective not in ("reward", "variation"):
+            raise SpecError(f"CVTGraspSearch.objective: expected 'reward' or 'variation', got {objective!r}")
+        self.objective = objective
+
+    # state, read-only views for callers and tests -------------------------------------------------------------
+    @property
+    def visited(self) -> np.ndarray:
+        """(V, 3) visited high-level points, the prior's grasp point first."""
+        return np.array(self._points)
+
+    @property
+    def visited_rewards(self) -> np.ndarray:
+        """(V,) their rewards, R_0 first."""
+        return np.array(self._rewards)
+
+    @property
+    def unvisited(self) -> np.ndarray:
+        """(U, 3) centroids not tried yet."""
+        return np.array(self._unvisited).reshape(-1, 3)
+
+    @property
+    def centre(self) -> np.ndarray | None:
+        """(3,) the current local search's centre, or None before the first exploitation."""
+        return None if self._centre is None else self._points[self._centre].copy()
+
+    @property
+    def centre_index(self) -> int | None:
+        """Row of the current centre in ``visited``, or None before the first exploitation."""
+        return self._centre
+
+    @property
+    def local_bounds(self) -> Box | None:
+        return None if self._local is None else local_box(self.centre, self.epsilon_m, self.box)  # type: ignore[arg-type]
+
+    def variation(self) -> np.ndarray:
+        """(V,) |R_i - R_0| over visited points, reward units."""
+        r = np.array(self._rewards)
+        return np.abs(r - r[0])
+
+    def _value(self, reward: float) -> float:
+        """What the local optimizer maximises: R, or |R - R_0| with objective "variation"."""
+        return abs(reward - self._rewards[0]) if self.objective == "variation" else reward
+
+    def p_explore(self) -> float:
+        return explore_probability(self.alpha, float(self.variation().max()) / self._scale)
+
+    # ask / tell -----------------------------------------------------------------------------------------------
+    def propose(self) -> np.ndarray:
+        self._guard.check_ask()
+        explore = self._rng.random() < self.p_explore()
+        if explore and self._unvisited:
+            row = self._sampler.select(self.unvisited, self.visited)
+            if not 0 <= row < len(self._unvisited):
+                raise IndexError(f"sampler returned row {row} of {len(self._unvisited)} unvisited centroids")
+            self.last_mode = "explore"
+            x = self._unvisited[row].copy()
+            self._guard.asked(("explore", row, x))
+            return x
+        centre = int(self._rng.choice(len(self._points), p=exploit_weights(self.gamma, self.variation())))
+        if self._local is None or centre != self._centre:
+            self._centre = centre
+            point = self._points[centre]
+            self._local = self._make(local_box(point, self.epsilon_m, self.box), point)
+            x = seeded_ask(self._local, point, self._value(self._rewards[centre]))
+        else:
+            x = self._local.ask()
+        self.last_mode = "exploit"
+        self._guard.asked(("exploit", centre, x))
+        return np.array(x, dtype=np.float64)
+
+    def observe(self, reward: float) -> None:
+        mode, index, x = self._guard.told()
+        r = float(reward)
+        if mode == "explore":
+            del self._unvisited[index]
+            self._points.append(x)
+            self._rewards.append(r)
+            return
+        if self._local is None:
+            raise AskTellOrderError("CVTGraspSearch: an exploit step is pending without a local optimizer")
+        value = self._value(r)
+        self._local.tell(x, value)
+        if value > self._value(self._rewards[index]):
+            self._points.append(np.array(x, dtype=np.float64))
+            self._rewards.append(r)
+
+
+class BoxGraspSearch:
+    """One optimizer over the whole box B, started at the prior's grasp point (the "ours-bo" ablation)."""
+
+    def __init__(self, *, optimizer: Optimizer, origin_m: np.ndarray, origin_reward: float) -> None:
+        self._opt = optimizer
+        self._first: tuple[np.ndarray, float] | None = (np.asarray(origin_m, dtype=np.float64), float(origin_reward))
+        self._guard = OrderGuard("BoxGraspSearch")
+
+    def propose(self) -> np.ndarray:
+        self._guard.check_ask()
+        if self._first is not None:
+            x = seeded_ask(self._opt, *self._first)
+            self._first = None
+        else:
+            x = self._opt.ask()
+        return np.array(self._guard.asked(np.asarray(x, dtype=np.float64)))
+
+    def observe(self, reward: float) -> None:
+        self._opt.tell(self._guard.told(), float(reward))

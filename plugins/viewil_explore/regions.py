@@ -1,0 +1,72 @@
+"""Where the grasp search looks: the box B around hand and object (paper fig. 4), local boxes, and B's CVT."""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.cluster import KMeans
+
+from view_core.arrays import as_array
+from view_core.errors import ShapeError
+from view_core.interfaces import Seed
+from view_core.model import Box
+from viewil_explore._common import check_int, check_real, int_seed, seed_sequence
+
+__all__ = ["cvt_centroids", "grasp_box", "local_box"]
+
+
+def grasp_box(
+    hand_m: np.ndarray,
+    object_m: np.ndarray,
+    *,
+    delta_m: float,
+    object_margin_m: float,
+    workspace: Box,
+) -> Box:
+    """The grasp search box B, metres.
+
+    The axis-aligned box circumscribing ``object_m - delta * j`` and ``hand_m + delta * j`` (j: the unit vector from
+    object to hand, so the diagonal is extended by ``delta_m`` past both ends), united with the cube
+    ``object_m +- object_margin_m``, then intersected with ``workspace``. The cube is what the reference code
+    searched (object estimate +-7 cm, joined with the hand point): the object estimate is far more accurate than the
+    hand prior, so the region around it must be covered however the diagonal falls. When hand and object coincide,
+    j is undefined and taken as 0 (B is the cube).
+    """
+    h = as_array("grasp_box.hand_m", hand_m, (3,))
+    o = as_array("grasp_box.object_m", object_m, (3,))
+    delta = check_real("grasp_box", "delta_m", delta_m, low=0.0)
+    margin = check_real("grasp_box", "object_margin_m", object_margin_m, low=0.0)
+    gap = h - o
+    norm = float(np.linalg.norm(gap))
+    j = gap / norm if norm > 0 else np.zeros(3)
+    a, b = o - delta * j, h + delta * j
+    lower = np.minimum(np.minimum(a, b), o - margin)
+    upper = np.maximum(np.maximum(a, b), o + margin)
+    return Box(lower=lower, upper=upper).intersect(workspace)
+
+
+def local_box(centre_m: np.ndarray, radius_m: float, within: Box) -> Box:
+    """The cube ``centre +- radius`` intersected with ``within`` (B_local of the low-level grasp search)."""
+    c = as_array("local_box.centre_m", centre_m, (within.dim,))
+    r = check_real("local_box", "radius_m", radius_m, low=0.0)
+    return Box(lower=c - r, upper=c + r).intersect(within)
+
+
+def cvt_centroids(box: Box, *, n_regions: int, n_samples: int, seed: Seed, n_init: int = 1) -> np.ndarray:
+    """Centroidal Voronoi tessellation of ``box``: k-means (scikit-learn, seeded) on uniform samples.
+
+    Returns (n_regions, d) centroids inside the box (a mean of points in a convex set stays in it), in a fixed order
+    for a fixed seed. ``n_samples`` uniform points approximate the volume: ~50 per region keeps each centroid within
+    a few percent of a region's width of its exact position, at ~0.1 s for 100 regions.
+    """
+    m = check_int("cvt_centroids", "n_regions", n_regions, low=1)
+    n = check_int("cvt_centroids", "n_samples", n_samples, low=1)
+    if n < m:
+        raise ShapeError(f"cvt_centroids: n_samples ({n}) must be >= n_regions ({m})")
+    sample_seq, kmeans_seq = seed_sequence(seed).spawn(2)
+    points = np.random.default_rng(sample_seq).uniform(box.lower, box.upper, size=(n, box.dim))
+    if not np.any(box.upper > box.lower):
+        return np.repeat(box.lower[None, :], m, axis=0)
+    n_init = check_int("cvt_centroids", "n_init", n_init, low=1)
+    km = KMeans(n_clusters=m, n_init=n_init, random_state=int_seed(kmeans_seq))
+    km.fit(points)
+    return box.clip(np.asarray(km.cluster_centers_, dtype=np.float64))

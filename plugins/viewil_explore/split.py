@@ -1,0 +1,213 @@
+"""The grasp/task split shared by VIEW and its "ours-bo" ablation (paper section 4.3).
+
+Rollout 1 replays the whole prior: it is the first try of the grasp (the prior's grasp point, reward R_0 at row
+g+1). Until the robot holds the object at row g+1, plans are the grasp rows 0..g+1 with row g replaced by the grasp
+search's candidate. Once it holds, row g is fixed at that grasp (omega*_grasp) and the task rows g+1..n-1 are searched
+by one optimizer each (``TaskSearch``) in full plans. Losing the object later in the task phase (a task optimizer
+moved row g+1 too fast) is only a low reward: the grasp phase is never restarted.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from view_core.errors import AskTellOrderError, ShapeError, SpecError
+from view_core.interfaces import ExplorationProblem, Explorer, Optimizer, Seed
+from view_core.model import Box, Feedback, Plan
+from view_core.registry import Registry
+from viewil_explore._common import OrderGuard, check_real, seed_sequence
+from viewil_explore.plans import prior_positions, rows_plan, same_plan
+from viewil_explore.regions import grasp_box
+from viewil_explore.task import TaskSearch
+
+__all__ = ["SplitExplorer", "TASK_OPTIMIZER_DEFAULTS"]
+
+#: parameters used when ``task_optimizer_params`` is None, per optimizer plugin (others get the plugin's defaults)
+TASK_OPTIMIZER_DEFAULTS: dict[str, dict[str, Any]] = {"bo": {"kappa": 1.0}}
+
+
+class SplitExplorer(Explorer):
+    """Base of the split explorers: the phase machine, the task phase and the order checks.
+
+    Subclasses provide ``_grasp_search(r0)``: an object with ``propose() -> (3,)`` and ``observe(reward)``.
+
+    Shared parameters (defaults and why):
+      delta_m=0.05: how far B extends past hand and object along their diagonal (the paper's +5 cm; SIM-NOTES'
+        random-search baseline box).
+      object_margin_m=0.07: the cube around the object estimate united into B (the reference code's +-7 cm): it
+        covers a cup-sized object whatever the hand prior's error.
+      task_optimizer="bo", task_optimizer_params=None: the per-row task optimizer plugin and its parameters; None
+        means ``TASK_OPTIMIZER_DEFAULTS`` (for "bo": UCB kappa 1.0 instead of 2.576, because task rewards are dense
+        and smooth, so exploiting pays: 13 vs 22 asks to reach 2 cm from a waypoint 0.1 m/axis off, 20 seeds).
+      task_delta_m=0.3: half-width of each task row's box around its prior waypoint: 2 sigma at the default prior
+        noise of 0.15 m per axis (a box that misses the true waypoint can never freeze the row).
+      freeze_m=0.02: a task row freezes under this object error. Success is judged at 4 cm from the goal, and the
+        error is measured against the demonstration's object estimate, itself off by ~1-2 cm (object noise 1 cm per
+        axis) and a placed object shifts 0.25-1.1 cm in the grasp (SIM-NOTES): 2 cm keeps the sum inside 4 cm.
+    """
+
+    def __init__(
+        self,
+        problem: ExplorationProblem,
+        *,
+        registry: Registry,
+        seed: Seed,
+        delta_m: float = 0.05,
+        object_margin_m: float = 0.07,
+        task_optimizer: str = "bo",
+        task_optimizer_params: dict[str, Any] | None = None,
+        task_delta_m: float = 0.3,
+        freeze_m: float = 0.02,
+    ) -> None:
+        if not isinstance(problem, ExplorationProblem):
+            got = type(problem).__name__
+            raise SpecError(f"{type(self).__name__}.problem: expected an ExplorationProblem, got {got}")
+        owner = type(self).__name__
+        self.problem = problem
+        self._registry = registry
+        self._seq = seed_sequence(seed)
+        self._opt_seq, self._grasp_seq = self._seq.spawn(2)
+        self.delta_m = check_real(owner, "delta_m", delta_m, low=0.0)
+        self.object_margin_m = check_real(owner, "object_margin_m", object_margin_m, low=0.0)
+        self.task_delta_m = check_real(owner, "task_delta_m", task_delta_m, low=0.0)
+        self.freeze_m = check_real(owner, "freeze_m", freeze_m, low=0.0, strict=True)
+        self.task_optimizer = task_optimizer
+        self.task_optimizer_params = dict(
+            TASK_OPTIMIZER_DEFAULTS.get(task_optimizer, {}) if task_optimizer_params is None else task_optimizer_params
+        )
+        sub = problem.subtask
+        self._g = int(sub.grasp_index)
+        self._prior = prior_positions(problem)
+        self.box: Box = grasp_box(
+            sub.prior.hand.positions_m[self._g],
+            sub.object_grasp_m,
+            delta_m=self.delta_m,
+            object_margin_m=self.object_margin_m,
+            workspace=problem.workspace,
+        )
+        self._guard = OrderGuard(owner)
+        self._state = "prior"
+        self._search: Any = None
+        self._task: TaskSearch | None = None
+        self._grasp_point: np.ndarray | None = None
+        self._solution: Plan | None = None
+        self.rollouts = 0
+
+    # helpers ----------------------------------------------------------------------------------------------------
+    def _optimizer(self, name: str, params: dict[str, Any], bounds: Box, x0: np.ndarray) -> Optimizer:
+        """A new optimizer plugin, seeded with the next child of this explorer's optimizer seed."""
+        (child,) = self._opt_seq.spawn(1)
+        return self._registry.create("optimizers", name, bounds, seed=child, x0=np.asarray(x0), **params)
+
+    def _grasp_search(self, r0: float) -> Any:
+        raise NotImplementedError
+
+    @property
+    def grasp_search(self) -> Any:
+        """The grasp search (None before rollout 1 is told or when the prior's grasp held)."""
+        return self._search
+
+    @property
+    def task_search(self) -> TaskSearch | None:
+        return self._task
+
+    @property
+    def grasp_point(self) -> np.ndarray | None:
+        """(3,) omega*_grasp once the grasp is solved, else None."""
+        return None if self._grasp_point is None else self._grasp_point.copy()
+
+    # Explorer ---------------------------------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self._state == "done"
+
+    @property
+    def phase(self) -> str:
+        return "grasp" if self._state in ("prior", "grasp") else "task"
+
+    @property
+    def solution(self) -> Plan | None:
+        return self._solution
+
+    def ask(self) -> Plan:
+        self._guard.check_ask()
+        n = self._prior.shape[0]
+        if self._state == "done":
+            raise AskTellOrderError(f"{type(self).__name__}: ask() after the subtask was solved; read .solution")
+        if self._state == "prior":
+            plan = rows_plan(self.problem, self._prior, np.arange(n))
+        elif self._state == "grasp":
+            rows = np.arange(self._g + 2)
+            pos = self._prior[rows].copy()
+            pos[self._g] = self._search.propose()
+            plan = rows_plan(self.problem, pos, rows)
+        else:
+            assert self._task is not None and self._grasp_point is not None
+            pos = self._prior.copy()
+            pos[self._g] = self._grasp_point
+            pos[self._g + 1 :] = self._task.propose()
+            plan = rows_plan(self.problem, pos, np.arange(n))
+        self._guard.asked(plan)
+        return plan
+
+    def tell(self, feedback: Feedback) -> None:
+        plan = self._guard.check_tell()
+        if not isinstance(feedback, Feedback):
+            raise ShapeError(f"{type(self).__name__}.tell: expected a Feedback, got {type(feedback).__name__}")
+        if not same_plan(plan, feedback.plan):
+            raise self._guard.mismatch("plan", plan.positions_m.tolist(), feedback.plan.positions_m.tolist())
+        self._guard.told()
+        self.rollouts += 1
+        k = self._g + 1
+        reward = float(feedback.rewards[k])
+        held = bool(feedback.holding[k]) and not feedback.object_lost
+        if self._state == "prior":
+            if held:
+                self._grasp_solved(feedback)
+            else:
+                self._search = self._grasp_search(reward)
+                self._state = "grasp"
+        elif self._state == "grasp":
+            self._search.observe(reward)
+            if held:
+                self._grasp_solved(feedback)
+        else:
+            assert self._task is not None
+            self._task.observe(feedback.rewards[k:], feedback.object_error_m[k:])
+            if self._task.solved:
+                self._finish(feedback.plan)
+
+    def _grasp_solved(self, feedback: Feedback) -> None:
+        """Fix omega*_grasp, start the task search and learn from what this rollout already showed of the task."""
+        plan = feedback.plan
+        self._grasp_point = plan.positions_m[self._g].copy()
+        n, k = self._prior.shape[0], self._g + 1
+        task_rows = np.arange(k, n)
+        x0 = self._prior[task_rows]
+        ws = self.problem.workspace
+        boxes = [Box(lower=p - self.task_delta_m, upper=p + self.task_delta_m).intersect(ws) for p in x0]
+        self._task = TaskSearch(
+            x0_m=x0,
+            boxes=boxes,
+            make_optimizer=lambda b, x: self._optimizer(self.task_optimizer, self.task_optimizer_params, b, x),
+            freeze_m=self.freeze_m,
+        )
+        m = len(plan)
+        covered = task_rows < m
+        pos = np.zeros((task_rows.size, 3))
+        rew = np.zeros(task_rows.size)
+        err = np.full(task_rows.size, np.inf)
+        pos[covered] = plan.positions_m[task_rows[covered]]
+        rew[covered] = feedback.rewards[task_rows[covered]]
+        err[covered] = feedback.object_error_m[task_rows[covered]]
+        self._task.prefeed(covered, pos, rew, err)
+        if self._task.solved:
+            self._finish(plan)
+        else:
+            self._state = "task"
+
+    def _finish(self, plan: Plan) -> None:
+        self._solution = plan
+        self._state = "done"

@@ -1,0 +1,108 @@
+"""The task-phase search (paper section 4.3, Algorithm 4): one optimizer per task waypoint, in parallel.
+
+Rewards are per waypoint (the object's distance to the demonstration there), so each task row has its own
+optimizer, told only its own row's reward. A row freezes once its object error is under ``freeze_m``: its optimizer
+stops and the point that got there is kept. A frozen row whose error rises again (another row moved the object, or
+the physics varied) thaws and its optimizer resumes. The search is solved when one rollout has every task row under
+``freeze_m``, so the plan it returns is a real full-plan success, not a stitch of rows from different rollouts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from view_core.errors import AskTellOrderError, ShapeError
+from view_core.interfaces import Optimizer
+from view_core.model import Box
+
+__all__ = ["TaskSearch"]
+
+
+class TaskSearch:
+    """Parallel per-row search over task waypoints.
+
+    x0_m: (R, 3) each row's start point (the prior's waypoint), inside ``boxes[i]``; ``make_optimizer(box, x0)``
+    creates each row's optimizer (through the registry, so any optimizer plugin fits).
+    """
+
+    def __init__(
+        self,
+        *,
+        x0_m: np.ndarray,
+        boxes: Sequence[Box],
+        make_optimizer: Callable[[Box, np.ndarray], Optimizer],
+        freeze_m: float,
+    ) -> None:
+        x0 = np.asarray(x0_m, dtype=np.float64)
+        if x0.ndim != 2 or x0.shape[1] != 3 or x0.shape[0] != len(boxes) or x0.shape[0] == 0:
+            raise ShapeError(f"TaskSearch.x0_m: expected ({len(boxes)}, 3) with one row per box, got {x0.shape}")
+        self._opts = [make_optimizer(box, x) for box, x in zip(boxes, x0, strict=True)]
+        self.boxes = list(boxes)
+        self.freeze_m = float(freeze_m)
+        self._pending: list[np.ndarray | None] = [None] * len(self._opts)
+        self._frozen: list[np.ndarray | None] = [None] * len(self._opts)
+        self._proposed: np.ndarray | None = None
+        self.solved = False
+
+    @property
+    def n_rows(self) -> int:
+        return len(self._opts)
+
+    @property
+    def frozen(self) -> np.ndarray:
+        """(R,) bool: which rows are frozen now."""
+        return np.array([f is not None for f in self._frozen])
+
+    def propose(self) -> np.ndarray:
+        """(R, 3) the next task waypoints: frozen rows keep their point, the others ask their optimizer."""
+        if self._proposed is not None:
+            raise AskTellOrderError("TaskSearch: propose() was called twice without observe()")
+        out = np.empty((self.n_rows, 3))
+        for i, opt in enumerate(self._opts):
+            if self._frozen[i] is not None:
+                out[i] = self._frozen[i]
+                continue
+            if self._pending[i] is None:
+                self._pending[i] = np.asarray(opt.ask(), dtype=np.float64)
+            out[i] = self._pending[i]
+        self._proposed = out
+        return out.copy()
+
+    def observe(self, rewards: np.ndarray, errors_m: np.ndarray) -> None:
+        """Per-row rewards (R,) and object errors (R,) metres, for the points the pending propose returned."""
+        if self._proposed is None:
+            raise AskTellOrderError("TaskSearch: observe() was called without propose()")
+        positions, self._proposed = self._proposed, None
+        self._update(np.ones(self.n_rows, dtype=bool), positions, rewards, errors_m)
+
+    def prefeed(self, covered: np.ndarray, positions_m: np.ndarray, rewards: np.ndarray, errors_m: np.ndarray) -> None:
+        """Learn from a rollout that ran before the task phase began (the grasp-success rollout).
+
+        covered: (R,) bool, rows that rollout visited at ``positions_m`` (R, 3). Each covered row's optimizer is
+        asked once; its x0 (the prior's point, which that rollout visited) is told the observed reward at once. Any
+        other answer is kept as that row's next point. Solved when every row was covered and under ``freeze_m``.
+        """
+        if self._proposed is not None:
+            raise AskTellOrderError("TaskSearch: prefeed() while a propose() is pending")
+        cov = np.asarray(covered, dtype=bool)
+        for i in np.flatnonzero(cov):
+            if self._pending[i] is None and self._frozen[i] is None:
+                self._pending[i] = np.asarray(self._opts[i].ask(), dtype=np.float64)
+            if self._pending[i] is not None and not np.allclose(self._pending[i], positions_m[i], rtol=0, atol=1e-9):
+                cov[i] = False
+        self._update(cov, np.asarray(positions_m, dtype=np.float64), rewards, errors_m)
+        self.solved = self.solved and bool(np.all(np.asarray(covered, dtype=bool)))
+
+    def _update(self, rows: np.ndarray, positions: np.ndarray, rewards: np.ndarray, errors_m: np.ndarray) -> None:
+        r = np.asarray(rewards, dtype=np.float64).reshape(-1)
+        e = np.asarray(errors_m, dtype=np.float64).reshape(-1)
+        if r.shape != (self.n_rows,) or e.shape != (self.n_rows,):
+            raise ShapeError(f"TaskSearch: expected {self.n_rows} rewards and errors, got {r.shape} and {e.shape}")
+        for i in np.flatnonzero(rows):
+            if self._pending[i] is not None:
+                self._opts[i].tell(self._pending[i], float(r[i]))
+                self._pending[i] = None
+            self._frozen[i] = positions[i].copy() if e[i] < self.freeze_m else None
+        self.solved = bool(np.all(rows) and np.all(e < self.freeze_m))

@@ -1,0 +1,253 @@
+"""The paper's residual network: an MLP that maps a prior waypoint to the correction eta it needed.
+
+Architecture and training follow the paper (section 4.4 and the appendix "Residual network"): 3 -> hidden -> hidden
+-> 3 with ReLU, MSE loss, Adam, 100 epochs, and a step decay of the learning rate by the factor 0.15. Inputs (prior
+waypoints) and targets (solved - prior) are standardised per axis with statistics kept in the model.
+
+The paper's initial learning rate, 0.1, is not the default: on standardised inputs it trains, but worse. On the
+residual study's tanh distortion field (eta of 3-30 cm, ``view_core.noise.TanhField``), eight seeds each, the error
+left after correction averaged 19% of the original from 12 training waypoints with lr 0.1, against 7% with lr 0.01
+(worst runs 36% against 12%), and 8% against 6% from 50 waypoints with 1 cm noise on the solutions.
+``lr=0.1`` restores the paper's setting.
+
+Schedule: the learning rate is multiplied by ``lr_decay`` every ``lr_decay_every`` epochs (at epoch 50 of 100 by
+default, so the second half fine-tunes at 0.15 x the rate). Every ``fit`` starts from freshly initialised weights:
+the paper retrains on all solved tasks so far, and refitting from the same seed and data gives the same model.
+
+Randomness (weight initialisation, minibatch order) comes only from a ``torch.Generator`` seeded from ``seed``; the
+global torch, numpy and thread settings are never touched. Same seed, data and thread count -> bit-identical weights.
+"""
+
+from __future__ import annotations
+
+import errno
+import itertools
+import math
+import numbers
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from view_core.arrays import as_array
+from view_core.errors import ShapeError, SpecError
+from view_core.interfaces import Residual, Seed
+from viewil_residual.errors import ModelFileError, NotFittedError
+
+__all__ = ["MLPResidual"]
+
+_FORMAT = "viewil_residual.mlp"
+_VERSION = 1
+_DTYPE = torch.float64  # waypoints are metres with sub-millimetre detail; the network is tiny, so float64 is free
+_STATS = ("x_mean", "x_std", "y_mean", "y_std")
+
+
+def _seed_sequence(seed: Seed) -> np.random.SeedSequence:
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0:
+        return np.random.SeedSequence(int(seed))
+    raise SpecError(f"MLPResidual.seed: expected an int >= 0 or a numpy SeedSequence, got {seed!r}", key="seed")
+
+
+def _check_int(name: str, value: object, low: int) -> int:
+    if not (isinstance(value, numbers.Integral) and not isinstance(value, bool) and int(value) >= low):
+        raise SpecError(f"MLPResidual.{name}: expected an int >= {low}, got {value!r}", key=name)
+    return int(value)
+
+
+def _check_real(name: str, value: object, ok: bool, expected: str) -> float:
+    if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and ok):
+        raise SpecError(f"MLPResidual.{name}: expected {expected}, got {value!r}", key=name)
+    return float(value)
+
+
+def _scale(std: np.ndarray) -> np.ndarray:
+    """Per-axis scale for standardising; an axis without spread (e.g. one sample) is left unscaled."""
+    return np.where(std > 1e-9, std, 1.0)
+
+
+class MLPResidual(Residual):
+    """Residual Phi(waypoint) = eta, trained on (prior, solved) waypoint pairs; the corrected prior is prior + eta.
+
+    seed: int >= 0 or SeedSequence; hidden: width of both hidden layers; epochs: passes over the data;
+    lr: Adam's initial learning rate (0.01, see the module docstring for why not the paper's 0.1);
+    lr_decay: factor applied every ``lr_decay_every`` epochs (the paper's 0.15); batch_size: minibatch size
+    (16: a few solved tasks give 10-50 waypoints, so several steps per epoch); weight_decay: Adam's L2 penalty.
+    """
+
+    def __init__(
+        self,
+        *,
+        seed: Seed,
+        hidden: int = 64,
+        epochs: int = 100,
+        lr: float = 0.01,
+        lr_decay: float = 0.15,
+        lr_decay_every: int = 50,
+        batch_size: int = 16,
+        weight_decay: float = 0.0,
+    ) -> None:
+        self._seed = _seed_sequence(seed)
+        self.hidden = _check_int("hidden", hidden, 1)
+        self.epochs = _check_int("epochs", epochs, 1)
+        self.lr = _check_real("lr", lr, lr > 0, "a finite number > 0")
+        self.lr_decay = _check_real("lr_decay", lr_decay, 0 < lr_decay <= 1, "a number in (0, 1]")
+        self.lr_decay_every = _check_int("lr_decay_every", lr_decay_every, 1)
+        self.batch_size = _check_int("batch_size", batch_size, 1)
+        self.weight_decay = _check_real("weight_decay", weight_decay, weight_decay >= 0, "a finite number >= 0")
+        self._net: nn.Sequential | None = None
+        self._stats: dict[str, np.ndarray] = {}
+
+    # construction ------------------------------------------------------------------------------------------------
+    def hyperparameters(self) -> dict[str, Any]:
+        return {
+            "hidden": self.hidden,
+            "epochs": self.epochs,
+            "lr": self.lr,
+            "lr_decay": self.lr_decay,
+            "lr_decay_every": self.lr_decay_every,
+            "batch_size": self.batch_size,
+            "weight_decay": self.weight_decay,
+        }
+
+    def _build(self, generator: torch.Generator | None) -> nn.Sequential:
+        """The network; with ``generator``, initialised as torch's nn.Linear would be, but from that generator."""
+        sizes = [3, self.hidden, self.hidden, 3]
+        layers: list[nn.Module] = []
+        for k, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
+            # skip_init: nn.Linear's own initialisation would draw from torch's global generator
+            linear = nn.utils.skip_init(nn.Linear, fan_in, fan_out, dtype=_DTYPE)
+            if generator is not None:
+                nn.init.kaiming_uniform_(linear.weight, a=math.sqrt(5), generator=generator)
+                bound = 1.0 / math.sqrt(fan_in)
+                nn.init.uniform_(linear.bias, -bound, bound, generator=generator)
+            layers.append(linear)
+            if k < 2:
+                layers.append(nn.ReLU())
+        return nn.Sequential(*layers)
+
+    @property
+    def fitted(self) -> bool:
+        return self._net is not None
+
+    # training and prediction -------------------------------------------------------------------------------------
+    def fit(self, priors_m: np.ndarray, solved_m: np.ndarray) -> dict[str, Any]:
+        """Train from scratch on paired waypoints: priors_m, solved_m (N, 3) metres, N >= 1.
+
+        Returns train_loss (last epoch's mean MSE, standardised units), train_rmse_m (RMS of the remaining
+        correction error on the training pairs, metres), epochs and n_samples.
+        """
+        x = as_array("MLPResidual.fit.priors_m", priors_m, (None, 3))
+        n = x.shape[0]
+        if n == 0:
+            raise ShapeError("MLPResidual.fit.priors_m: expected at least one waypoint pair, got 0")
+        solved = as_array("MLPResidual.fit.solved_m", solved_m, (n, 3))
+        y = solved - x
+        stats = {
+            "x_mean": x.mean(axis=0),
+            "x_std": _scale(x.std(axis=0)),
+            "y_mean": y.mean(axis=0),
+            "y_std": _scale(y.std(axis=0)),
+        }
+        xt = torch.from_numpy((x - stats["x_mean"]) / stats["x_std"])
+        yt = torch.from_numpy((y - stats["y_mean"]) / stats["y_std"])
+        generator = torch.Generator().manual_seed(int(self._seed.generate_state(1, dtype=np.uint64)[0]))
+        net = self._build(generator)
+        opt = torch.optim.Adam(net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        schedule = torch.optim.lr_scheduler.StepLR(opt, step_size=self.lr_decay_every, gamma=self.lr_decay)
+        loss_fn = nn.MSELoss()
+        epoch_loss = math.nan
+        net.train()
+        for _ in range(self.epochs):
+            order = torch.randperm(n, generator=generator)
+            total = 0.0
+            for start in range(0, n, self.batch_size):
+                batch = order[start : start + self.batch_size]
+                opt.zero_grad()
+                loss = loss_fn(net(xt[batch]), yt[batch])
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * batch.shape[0]
+            epoch_loss = total / n
+            schedule.step()
+        net.eval()
+        self._net, self._stats = net, stats
+        remaining = y - self.predict(x)
+        return {
+            "train_loss": epoch_loss,
+            "train_rmse_m": float(np.sqrt(np.mean(np.sum(remaining**2, axis=1)))),
+            "epochs": self.epochs,
+            "n_samples": n,
+        }
+
+    def predict(self, waypoints_m: np.ndarray) -> np.ndarray:
+        """waypoints_m: (N, 3) prior waypoints, metres -> eta: (N, 3) float64 metres, the correction to add."""
+        if self._net is None:
+            raise NotFittedError("MLPResidual.predict: the residual is not trained; call fit() or load() first")
+        x = as_array("MLPResidual.predict.waypoints_m", waypoints_m, (None, 3))
+        s = self._stats
+        with torch.no_grad():
+            out = self._net(torch.from_numpy((x - s["x_mean"]) / s["x_std"])).numpy()
+        return out * s["y_std"] + s["y_mean"]
+
+    # persistence -------------------------------------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write weights, normalisation statistics, hyper-parameters and seed to one ``torch.save`` file."""
+        if self._net is None:
+            raise NotFittedError("MLPResidual.save: the residual is not trained; call fit() or load() first")
+        entropy = self._seed.entropy
+        payload = {
+            "format": _FORMAT,
+            "version": _VERSION,
+            "hyperparameters": self.hyperparameters(),
+            "seed": {
+                "entropy": list(entropy) if isinstance(entropy, list | tuple) else entropy,
+                "spawn_key": list(self._seed.spawn_key),
+            },
+            "stats": {k: torch.from_numpy(v.copy()) for k, v in self._stats.items()},
+            "state_dict": self._net.state_dict(),
+        }
+        torch.save(payload, Path(path))
+
+    @classmethod
+    def load(cls, path: str | Path) -> MLPResidual:
+        """Read a model written by ``save``; only tensors and plain values are unpickled (``weights_only``)."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(errno.ENOENT, "residual model file not found", str(path))
+        try:
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a bad file
+            raise ModelFileError(
+                f"{path}: not a readable residual model file ({type(exc).__name__}: {exc})", path=path
+            ) from exc
+        try:
+            return cls._from_payload(payload)
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise ModelFileError(f"{path}: not a valid {_FORMAT} model: {exc}", path=path) from exc
+
+    @classmethod
+    def _from_payload(cls, payload: Any) -> MLPResidual:
+        if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
+            found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+            raise ValueError(f"format: expected {_FORMAT!r}, got {found!r}")
+        if payload.get("version") != _VERSION:
+            raise ValueError(f"version: expected {_VERSION}, got {payload.get('version')!r}")
+        seed = payload["seed"]
+        entropy = seed["entropy"]
+        seq = np.random.SeedSequence(entropy, spawn_key=tuple(seed["spawn_key"]))
+        model = cls(seed=seq, **payload["hyperparameters"])
+        stats: dict[str, np.ndarray] = {}
+        for key in _STATS:
+            value = payload["stats"][key]
+            if not isinstance(value, torch.Tensor) or tuple(value.shape) != (3,):
+                raise ValueError(f"stats.{key}: expected a (3,) tensor, got {value!r}")
+            stats[key] = value.to(_DTYPE).numpy().copy()
+        net = model._build(None)
+        net.load_state_dict(payload["state_dict"], strict=True)  # checks names and shapes
+        net.eval()
+        model._net, model._stats = net, stats
+        return model

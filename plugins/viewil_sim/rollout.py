@@ -1,0 +1,104 @@
+"""Executing a ``Plan``: how each waypoint is visited and what is recorded on arrival.
+
+From wherever the hand is (home after a reset), for each waypoint i, clipped into the workspace:
+- the gripper goes open -> closed at i (a grasp): straight to a pre-grasp ``pregrasp_height_m`` above it, a guarded
+  vertical descent (stops when the robot-cup contact force exceeds ``guard_force_n``), close for ``close_s``;
+- it goes closed -> open at i (a release): straight to it, open for ``open_s``, and after the sample retreat
+  straight up ``retreat_height_m`` so the fingers do not drag the cup;
+- otherwise straight to it.
+Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
+gripper action: hand position, cup position and pixel, holding. After the last one the hand holds still for
+``settle_s`` and the final cup state is read.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from view_core.model import Box, Plan, RolloutResult
+from viewil_sim.config import TIME_STEP_S
+from viewil_sim.stage import UPRIGHT_DEG, Stage
+
+__all__ = ["execute_plan"]
+
+
+def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = False) -> RolloutResult:
+    """Run ``plan`` on ``stage`` from its current state; see the module docstring for the semantics."""
+    cfg, arm, drv = stage.cfg, stage.arm, stage.driver
+    assert stage.cup is not None, "Stage.place() loads the cup"
+    frames: list[np.ndarray] = []
+    if render:
+        drv.frame_every = max(1, round(1.0 / (cfg.render_hz * TIME_STEP_S)))
+        drv.on_frame = lambda: frames.append(stage.render()[0])
+        frames.append(stage.render()[0])
+    steps0 = drv.steps
+    try:
+        start = stage.cup_state().position_m
+        raw = plan.positions_m
+        targets = workspace.clip(raw)
+        clipped = np.any(targets != raw, axis=1)
+        top_z = float(workspace.upper[2])
+        n = len(plan)
+        ee = np.zeros((n, 3))
+        obj = np.zeros((n, 3))
+        holding = np.zeros(n, dtype=bool)
+        guard_stops: list[int] = []
+        lost = False
+        here = arm.ee_position()
+        for i in range(n):
+            target = targets[i]
+            closes = plan.gripper[i] >= 0.5 and not arm.closed
+            opens = plan.gripper[i] < 0.5 and arm.closed
+            if closes:
+                above = target.copy()
+                above[2] = min(target[2] + cfg.pregrasp_height_m, top_z)
+                drv.move(here, above)
+                if drv.descend(above, target, body=stage.cup, guard_n=cfg.guard_force_n):
+                    guard_stops.append(i)
+                # close with the arm held where it stopped: creeping on under IK would press the cup into the table
+                arm.freeze()
+                arm.set_gripper(closed=True)
+                drv.hold_still(cfg.close_s)
+                here = arm.ee_position()
+            else:
+                drv.move(here, target)
+                here = target
+                if opens:
+                    arm.set_gripper(closed=False)
+                    drv.hold(target, cfg.open_s)
+            state = stage.cup_state()
+            ee[i] = arm.ee_position()
+            obj[i] = state.position_m
+            holding[i] = stage.holding(state)
+            lost = lost or stage.lost(state.position_m)
+            if opens and cfg.retreat_height_m > 0:
+                up = here.copy()
+                up[2] = max(min(here[2] + cfg.retreat_height_m, top_z), here[2])
+                drv.move(here, up)
+                here = up
+        drv.hold(here, cfg.settle_s)
+        final = stage.cup_state()
+        lost = lost or stage.lost(final.position_m)
+    finally:
+        drv.on_frame = None
+    cam = stage.rig.camera
+    sim_steps = drv.steps - steps0
+    return RolloutResult(
+        ee_positions_m=ee,
+        object_positions_m=obj,
+        holding=holding,
+        object_start_m=start,
+        object_final_m=final.position_m,
+        object_upright=final.tilt_deg <= UPRIGHT_DEG,
+        object_lost=lost,
+        object_pixels=cam.project(obj),
+        sim_steps=sim_steps,
+        duration_s=sim_steps * TIME_STEP_S,
+        frames=np.stack(frames) if render else None,
+        info={
+            "clipped": clipped.tolist(),
+            "guard_stops": guard_stops,
+            "final_tilt_deg": final.tilt_deg,
+            "final_holding": stage.holding(final),
+        },
+    )

@@ -1,0 +1,167 @@
+"""A driver really killed with SIGKILL mid-campaign, then resumed: every trial exactly once, the database intact."""
+
+import os
+import shutil
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL
+
+from view_core.campaign import SerialBackend, parse_spec, ray_temp_dir, run_campaign
+
+FAKES_DIR = str(Path(__file__).resolve().parent)
+TRIALS = 3 * 16
+
+SPEC = """
+[campaign]
+name = "kill"
+seed = 4
+trials = 16
+
+[axes]
+task = ["pick", "push", "move"]
+
+[variants.view]
+explorer = "view"
+explorer_params = { sleep_s = 0.04 }
+"""
+
+
+def driver(spec: Path, db: Path, *extra: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "view_core.cli",
+        "campaign",
+        "run",
+        str(spec),
+        "--db",
+        str(db),
+        "--no-progress",
+        "--trial-fn",
+        FAKE_TRIAL,
+        "--robot-factory",
+        FAKE_ROBOT,
+        *extra,
+    ]
+
+
+def env() -> dict[str, str]:
+    old = os.environ.get("PYTHONPATH")
+    return {**os.environ, "PYTHONPATH": FAKES_DIR + (os.pathsep + old if old else ""), "OMP_NUM_THREADS": "1"}
+
+
+def count(db: Path) -> int:
+    try:
+        con = sqlite3.connect(db, timeout=5)
+        try:
+            return int(con.execute("SELECT COUNT(*) FROM trials").fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.OperationalError:  # not created yet
+        return 0
+
+
+def kill_after(cmd: list[str], db: Path, at_least: int, deadline_s: float = 50.0) -> int:
+    proc = subprocess.Popen(cmd, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        end = time.monotonic() + deadline_s
+        while count(db) < at_least:
+            assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else "driver exited"
+            assert time.monotonic() < end, "the driver did not write trials in time"
+            time.sleep(0.02)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        if proc.stderr:
+            proc.stderr.close()
+        _reap_session(proc.pid)
+    assert proc.returncode == -signal.SIGKILL
+    return count(db)
+
+
+def _reap_session(sid: int) -> None:
+    """SIGKILL whatever the killed driver left behind in its own session (Ray's per-node agents outlive it)."""
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if int(fields[3]) == sid:  # field 6 of /proc/<pid>/stat: session id
+            try:
+                os.kill(int(entry.name), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def check_database(db: Path) -> list[tuple]:
+    con = sqlite3.connect(db)
+    try:
+        assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        rows = con.execute("SELECT key, seed, status, success, rollouts FROM trials ORDER BY key").fetchall()
+        assert len(rows) == len({r[0] for r in rows})  # exactly once
+        # no partial trial: every trial has exactly its rollouts, and no rollout lacks its trial
+        bad = con.execute(
+            "SELECT COUNT(*) FROM trials t"
+            " WHERE t.rollouts != (SELECT COUNT(*) FROM rollouts r WHERE r.trial_id = t.id)"
+        ).fetchone()[0]
+        orphans = con.execute(
+            "SELECT COUNT(*) FROM rollouts r LEFT JOIN trials t ON t.id = r.trial_id WHERE t.id IS NULL"
+        ).fetchone()[0]
+        assert bad == 0 and orphans == 0
+        return rows
+    finally:
+        con.close()
+
+
+def resume_and_compare(spec_path: Path, db: Path, tmp_path: Path) -> None:
+    done = subprocess.run(driver(spec_path, db, "--backend", "serial"), env=env(), capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr.decode()
+    rows = check_database(db)
+    assert len(rows) == TRIALS and {r[2] for r in rows} == {"done"}
+    # and the result is the one an uninterrupted run gives
+    run_campaign(
+        parse_spec(SPEC),
+        backend=SerialBackend(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT),
+        db_path=tmp_path / "clean.db",
+    )
+    assert rows == check_database(tmp_path / "clean.db")
+    con = sqlite3.connect(db)
+    runs = con.execute("SELECT finished_at FROM runs ORDER BY id").fetchall()
+    con.close()
+    assert runs[0][0] is None and runs[-1][0] is not None  # the killed run is visible as interrupted
+
+
+def test_sigkill_of_a_serial_driver_then_resume(tmp_path):
+    spec_path = tmp_path / "kill.toml"
+    spec_path.write_text(SPEC)
+    db = tmp_path / "results.db"
+    written = kill_after(driver(spec_path, db, "--backend", "serial"), db, at_least=8)
+    assert 8 <= written < TRIALS
+    assert len(check_database(db)) == written
+    resume_and_compare(spec_path, db, tmp_path)
+
+
+@pytest.mark.slow
+def test_sigkill_of_a_ray_driver_then_resume(tmp_path):
+    spec_path = tmp_path / "kill.toml"
+    spec_path.write_text(SPEC)
+    db = tmp_path / "results.db"
+    try:
+        written = kill_after(driver(spec_path, db, "--backend", "ray", "--workers", "2"), db, at_least=6, deadline_s=90)
+        assert 6 <= written < TRIALS
+        assert len(check_database(db)) == written
+        resume_and_compare(spec_path, db, tmp_path)
+    finally:
+        shutil.rmtree(ray_temp_dir(tmp_path), ignore_errors=True)  # where the CLI put the driver's Ray session

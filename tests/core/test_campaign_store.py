@@ -1,0 +1,149 @@
+import sqlite3
+
+import pytest
+from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_trial
+
+from view_core.campaign import ResultStore, SerialBackend, TrialRecord, expand, parse_spec, run_campaign
+from view_core.errors import SpecError
+
+SPEC = """
+[campaign]
+name = "store"
+seed = 11
+trials = 3
+retries = 1
+
+[base]
+noise_model = "gaussian"
+
+[axes]
+task = ["pick", "move"]
+
+[variants.view]
+explorer = "view"
+{extra}
+"""
+
+
+def spec(extra="", trials=3):
+    return parse_spec(SPEC.format(extra=extra)).with_trials(trials)
+
+
+def backend():
+    return SerialBackend(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT)
+
+
+def record(trial):
+    result = fake_trial(trial.config, trial.seed).to_dict()
+    return TrialRecord(status="done", result=result, error=None, attempts=1, node="n", worker_pid=1)
+
+
+def table(db):
+    with ResultStore(db) as store:
+        return [(t["key"], t["seed"], t["status"], t["success"], t["rollouts"]) for t in store.trials()]
+
+
+def test_schema_wal_and_integrity(tmp_path):
+    with ResultStore(tmp_path / "r.db") as store:
+        mode = store._db.execute("PRAGMA journal_mode").fetchone()[0]
+        assert mode == "wal"
+        assert store.integrity_check() == "ok"
+        names = {r[0] for r in store._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        assert {"campaigns", "runs", "trials", "rollouts", "artifacts"} <= names
+
+
+def test_a_trial_is_written_once_with_its_rollouts(tmp_path):
+    s = spec()
+    trial = expand(s)[0]
+    with ResultStore(tmp_path / "r.db") as store:
+        cid = store.ensure_campaign(s, expected={"main": 6})
+        rec = record(trial)
+        assert store.write_trial(cid, None, trial, rec, label="VIEW")
+        assert not store.write_trial(cid, None, trial, rec, label="VIEW")  # a second write is refused
+        rows = store.trials(cid)
+        assert len(rows) == 1 and rows[0]["key"] == trial.key and rows[0]["label"] == "VIEW"
+        assert rows[0]["config_hash"] == trial.config.digest() and rows[0]["seed"] == trial.seed
+        assert len(store.rollouts(cid)) == rows[0]["rollouts"] == len(rec.result["log"])
+
+
+def test_a_failing_write_leaves_nothing_behind(tmp_path):
+    s = spec()
+    trial = expand(s)[0]
+    rec = record(trial)
+    rec.result["log"][-1]["best_reward"] = "not a number"  # the last rollout row cannot be converted
+    with ResultStore(tmp_path / "r.db") as store:
+        cid = store.ensure_campaign(s, expected={"main": 6})
+        with pytest.raises(ValueError):
+            store.write_trial(cid, None, trial, rec, label="v")
+        assert store.trials(cid) == [] and store.rollouts(cid) == []
+
+
+def test_run_then_resume_skips_finished_trials(tmp_path):
+    db = tmp_path / "r.db"
+    first = run_campaign(spec(trials=2), backend=backend(), db_path=db)
+    assert (first.done, first.failed, first.skipped) == (4, 0, 0)
+    second = run_campaign(spec(trials=3), backend=backend(), db_path=db)
+    assert (second.done, second.skipped) == (2, 4)
+    third = run_campaign(spec(trials=3), backend=backend(), db_path=db)
+    assert (third.done, third.skipped) == (0, 6)
+    rows = table(db)
+    assert len(rows) == len({r[0] for r in rows}) == 6
+    with ResultStore(db) as store:
+        runs = store.runs(1)
+        assert [r["trials_done"] for r in runs] == [4, 2, 0] and all(r["finished_at"] for r in runs)
+
+
+def test_resume_gives_the_same_table_as_one_run(tmp_path):
+    run_campaign(spec(trials=1), backend=backend(), db_path=tmp_path / "a.db")
+    run_campaign(spec(trials=3), backend=backend(), db_path=tmp_path / "a.db")
+    run_campaign(spec(trials=3), backend=backend(), db_path=tmp_path / "b.db")
+    assert table(tmp_path / "a.db") == table(tmp_path / "b.db")
+
+
+def test_a_changed_configuration_is_refused(tmp_path):
+    db = tmp_path / "r.db"
+    run_campaign(spec(), backend=backend(), db_path=db)
+    with pytest.raises(SpecError, match="different configuration or seed") as info:
+        run_campaign(spec(extra="budget = 50"), backend=backend(), db_path=db)
+    assert info.value.key.startswith("main/view/")
+    assert len(table(db)) == 6
+    with ResultStore(db) as store:
+        (c,) = store.campaigns()
+        assert "budget" not in c["spec_toml"]  # the stored spec is still the one the results came from
+
+
+def test_failed_trials_are_kept_unless_retried(tmp_path):
+    db = tmp_path / "r.db"
+    marker = tmp_path / "markers"
+    marker.mkdir()
+    # every attempt fails the first time it is seen: with retries = 0 the trial is recorded failed
+    flaky = f'explorer_params = {{ behaviour = "flaky", marker_dir = "{marker}" }}'
+    s = spec(extra=flaky).model_copy(update={"campaign": spec().campaign.model_copy(update={"retries": 0})})
+    first = run_campaign(s, backend=backend(), db_path=db)
+    assert first.failed == 6
+    again = run_campaign(s, backend=backend(), db_path=db)
+    assert (again.done, again.failed, again.skipped) == (0, 0, 6)
+    retried = run_campaign(s, backend=backend(), db_path=db, retry_failed=True)
+    assert (retried.done, retried.failed) == (6, 0)
+    rows = table(db)
+    assert len(rows) == 6 and {r[2] for r in rows} == {"done"}
+    con = sqlite3.connect(db)
+    assert (
+        con.execute(
+            "SELECT COUNT(*) FROM rollouts r LEFT JOIN trials t ON t.id = r.trial_id WHERE t.id IS NULL"
+        ).fetchone()[0]
+        == 0
+    )
+
+
+def test_campaign_row_and_run_metadata(tmp_path):
+    db = tmp_path / "r.db"
+    run_campaign(spec(), backend=backend(), db_path=db)
+    with ResultStore(db) as store:
+        (c,) = store.campaigns()
+        assert c["name"] == "store" and c["seed"] == 11 and c["trials_per_cell"] == 3
+        assert "[campaign]" in c["spec_toml"]
+        (run,) = store.runs(c["id"])
+        assert run["backend"] == "serial" and run["trials_done"] == 6
+        assert '"versions"' in run["meta_json"] and '"machine"' in run["meta_json"]
+        assert store.counts(c["id"]) == {"main": {"done": 6, "failed": 0}}

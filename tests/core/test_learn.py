@@ -1,0 +1,130 @@
+import importlib.metadata as md
+
+import numpy as np
+import pytest
+from fake_world import FakeWorld
+
+from view_core.config import LearnConfig
+from view_core.errors import ShapeError
+from view_core.interfaces import Explorer
+from view_core.learn import run_trial
+from view_core.model import Plan
+from view_core.registry import Registry
+
+
+class Stubborn(Explorer):
+    """Replays the prior forever and never declares success: exercises the budget."""
+
+    def __init__(self, problem, *, registry, seed):
+        self.sub = problem.subtask
+        self.pending = False
+
+    def ask(self):
+        self.pending = True
+        h = self.sub.prior.hand
+        return Plan(positions_m=h.positions_m, gripper=h.gripper, index=np.arange(len(h)))
+
+    def tell(self, feedback):
+        self.pending = False
+
+    @property
+    def done(self):
+        return False
+
+    @property
+    def phase(self):
+        return "grasp"
+
+    @property
+    def solution(self):
+        return None
+
+
+class EP:
+    def __init__(self, name, obj):
+        self.name, self.value, self.obj = name, f"tests:{name}", obj
+        self.dist = type("D", (), {"name": "tests"})()
+
+    def load(self):
+        return self.obj
+
+
+def registry_with(**extra):
+    def eps(group):
+        found = list(md.entry_points(group=group))
+        if group == "viewil.explorers":
+            found += [EP(k, v) for k, v in extra.items()]
+        return found
+
+    return Registry(entry_points=eps)
+
+
+def test_prior_replay_without_noise_solves_in_one_rollout():
+    world = FakeWorld()
+    cfg = LearnConfig(task="pick", explorer="prior", noise_model="none", object_noise_std_m=0.0)
+    res = run_trial(cfg, 3, robot=world)
+    assert res.success and res.rollouts == 1 and res.grasp_rollouts == 1 and res.task_rollouts == 0
+    assert res.waypoints == 3
+    assert world.executed == 1
+
+
+@pytest.mark.parametrize("task", ["pick", "push", "move"])
+def test_view_learns_each_task_in_the_fake_world(task):
+    cfg = LearnConfig(task=task, noise_std_m=0.05)
+    res = run_trial(cfg, 11, robot=FakeWorld())
+    assert res.success, res.summary()
+    assert res.rollouts == res.grasp_rollouts + res.task_rollouts == len(res.log)
+    assert res.rollouts <= 100
+    assert [r.index for r in res.log] == list(range(res.rollouts))
+
+
+def test_budget_counts_every_rollout():
+    world = FakeWorld()
+    cfg = LearnConfig(task="pick", explorer="stubborn", budget=7)
+    res = run_trial(cfg, 0, robot=world, registry=registry_with(stubborn=Stubborn))
+    assert not res.success and not res.explorer_done
+    assert res.rollouts == 7 == world.executed
+    assert res.solution_waypoints_m is None
+
+
+def test_same_seed_same_result_and_fair_priors():
+    a = run_trial(LearnConfig(task="move", noise_std_m=0.1), 5, robot=FakeWorld())
+    b = run_trial(LearnConfig(task="move", noise_std_m=0.1), 5, robot=FakeWorld())
+    assert a.to_dict() | {"wall_s": 0, "log": None} == b.to_dict() | {"wall_s": 0, "log": None}
+    assert [r.rewards for r in a.log] == [r.rewards for r in b.log]
+    # a different explorer with the same seed sees exactly the same distorted prior
+    c = run_trial(LearnConfig(task="move", noise_std_m=0.1, explorer="prior"), 5, robot=FakeWorld())
+    assert c.prior_waypoints_m == a.prior_waypoints_m
+    d = run_trial(LearnConfig(task="move", noise_std_m=0.1), 6, robot=FakeWorld())
+    assert d.prior_waypoints_m != a.prior_waypoints_m
+
+
+def test_long_demonstration_is_learned_as_subtasks():
+    world = FakeWorld(chain=True)
+    res = run_trial(LearnConfig(task="move", noise_model="none", object_noise_std_m=0.0), 2, robot=world)
+    assert res.success, res.summary()
+    assert {r.subtask for r in res.log} == {0, 1}
+    # the 7 keyframes plus the last contact frame during the retreat (contact lasts until the fingers leave the cup)
+    assert res.waypoints == 8
+
+
+def test_progress_callback_sees_every_rollout():
+    seen = []
+    res = run_trial(LearnConfig(task="pick", noise_std_m=0.05), 1, robot=FakeWorld(), on_rollout=seen.append)
+    assert len(seen) == res.rollouts
+    assert seen[-1].physics_success == res.physics_success
+
+
+def test_residual_needs_a_path():
+    cfg = LearnConfig(task="pick", residual="mlp")
+    with pytest.raises(ShapeError, match="residual_path"):
+        run_trial(cfg, 0, robot=FakeWorld())
+
+
+def test_config_rejects_unknown_keys_and_bad_values():
+    with pytest.raises(ValueError, match="budgett"):
+        LearnConfig(task="pick", budgett=3)
+    with pytest.raises(ValueError, match="noise_std_m"):
+        LearnConfig(task="pick", noise_std_m=-0.1)
+    assert LearnConfig(task="pick").digest() == LearnConfig(task="pick").digest()
+    assert LearnConfig(task="pick").digest() != LearnConfig(task="push").digest()

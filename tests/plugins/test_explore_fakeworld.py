@@ -1,0 +1,42 @@
+"""End-to-end runs of the explorers on the analytic fake world (explore_fakes): ~10-20 s, so marked slow.
+
+The seeds are the first ten, fixed before looking at results; the report lists wider runs (30 seeds).
+"""
+
+import numpy as np
+import pytest
+from explore_fakes import random_world, run
+
+from view_core.registry import Registry
+
+SEEDS = range(10)
+NOISE_M = 0.1  # per-axis prior noise: moderate (the paper sweeps 0.05-0.2 m)
+
+
+def trial(task, seed, explorer="view", **params):
+    rng = np.random.default_rng(1000 + seed)
+    world = random_world(task, rng)
+    problem = world.problem(noise_m=NOISE_M, object_noise_m=0.01, rng=rng)
+    reg = Registry()
+    ex = reg.create("explorers", explorer, problem, registry=reg, seed=seed, **params)
+    out = run(ex, world, budget=100)
+    if out["done"]:
+        fb = world.feedback(ex.solution)
+        assert fb.holding[2] and np.all(fb.object_error_m[2:] < ex.freeze_m)  # a real full-plan success
+    return out
+
+
+def to_grasp(outs):
+    return np.median([o["grasp_at"] if o["grasp_at"] is not None else 101 for o in outs])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["pick", "move"])
+def test_view_solves_the_fake_world_and_beats_random_search_to_the_grasp(task):
+    view = [trial(task, s) for s in SEEDS]
+    done = [o["asks"] for o in view if o["done"]]
+    assert len(done) >= 8  # measured: pick 10/10, move 9/10
+    assert np.median(done) < 60  # measured: pick 49.5, move 47
+    # random search over the same box B with the same split and task phase (ours-bo with "random")
+    rand = [trial(task, s, "ours-bo", grasp_optimizer="random") for s in SEEDS]
+    assert to_grasp(view) < to_grasp(rand)  # measured medians: pick 39 vs 51, move 32 vs 35

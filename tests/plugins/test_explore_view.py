@@ -1,0 +1,196 @@
+import inspect
+
+import numpy as np
+import pytest
+from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptimizer, run
+from viewil_explore.optimizers import BayesianOptimizer
+from viewil_explore.samplers import UniformSampler, ViewSampler
+from viewil_explore.split import SplitExplorer
+from viewil_explore.view import SplitBOExplorer, ViewExplorer
+
+from view_core.errors import AskTellOrderError, PluginInterfaceError, SpecError
+from view_core.model import Plan
+from view_core.registry import Registry
+
+CUP = np.array([0.45, 0.05, 0.675])
+GOAL = np.array([0.45, 0.25, 0.675])
+FAST = {"n_regions": 30, "n_samples": 1500}  # a coarser CVT keeps these mechanics tests quick
+
+
+def setup(task="move", noise=0.1, seed=0, object_noise=0.01):
+    world = FakeWorld(task=task, cup_m=CUP, goal_m=GOAL)
+    problem = world.problem(noise_m=noise, object_noise_m=object_noise, rng=np.random.default_rng(seed))
+    return world, problem
+
+
+def view(problem, registry=None, seed=0, **params):
+    reg = registry or Registry()
+    return reg.create("explorers", "view", problem, registry=reg, seed=seed, **{**FAST, **params})
+
+
+def test_first_ask_is_the_whole_prior_replay_and_the_first_visited_grasp():
+    world, problem = setup()
+    ex = view(problem)
+    assert isinstance(ex, ViewExplorer) and ex.phase == "grasp" and not ex.done
+    plan = ex.ask()
+    prior = problem.subtask.prior.hand
+    assert np.array_equal(plan.positions_m, WORKSPACE.clip(prior.positions_m))
+    assert np.array_equal(plan.index, np.arange(4)) and np.array_equal(plan.gripper, prior.gripper)
+    fb = world.feedback(plan)
+    assert not fb.holding[2]  # this prior misses the cup
+    ex.tell(fb)
+    assert ex.rollouts == 1 and ex.phase == "grasp"
+    s = ex.grasp_search
+    assert np.array_equal(s.visited, [plan.positions_m[1]])
+    assert s.visited_rewards.tolist() == [fb.rewards[2]]  # R_0 = the reward at row g+1
+    assert len(s.unvisited) == FAST["n_regions"] and np.all(ex.box.contains(ex.centroids))
+
+
+def test_ask_tell_order_and_plan_identity_are_enforced():
+    world, problem = setup()
+    ex = view(problem)
+    with pytest.raises(AskTellOrderError, match=r"tell\(\) was called without calling ask\(\)"):
+        ex.tell(world.feedback(ex.__class__(problem, registry=Registry(), seed=0, **FAST).ask()))
+    plan = ex.ask()
+    with pytest.raises(AskTellOrderError, match=r"ask\(\) was called twice"):
+        ex.ask()
+    other = Plan(positions_m=plan.positions_m + 0.01, gripper=plan.gripper, index=plan.index)
+    with pytest.raises(AskTellOrderError, match="plan other than"):
+        ex.tell(world.feedback(other))
+    ex.tell(world.feedback(plan))  # the pending plan is still accepted
+
+
+def test_grasp_plans_replace_only_the_grasp_row():
+    world, problem = setup()
+    ex = view(problem)
+    prior = WORKSPACE.clip(problem.subtask.prior.hand.positions_m)
+    ex.tell(world.feedback(ex.ask()))
+    for _ in range(6):
+        assert ex.phase == "grasp"
+        plan = ex.ask()
+        assert np.array_equal(plan.index, [0, 1, 2]) and np.array_equal(plan.gripper, [0.0, 1.0, 1.0])
+        assert np.array_equal(plan.positions_m[[0, 2]], prior[[0, 2]])
+        assert ex.box.contains(plan.positions_m[1])
+        fb = world.feedback(plan)
+        ex.tell(fb)
+        if fb.holding[2]:
+            break
+
+
+def test_grasp_success_starts_the_task_phase_with_the_grasp_fixed():
+    world, problem = setup()
+    ex = view(problem)
+    out = run(ex, world, budget=100)
+    assert out["done"], "the fake world is solvable at this noise"
+    held = out["plans"][out["grasp_at"] - 1]
+    assert np.array_equal(ex.grasp_point, held.positions_m[1])
+    task_plans = out["plans"][out["grasp_at"] :]
+    prior = WORKSPACE.clip(problem.subtask.prior.hand.positions_m)
+    for plan in task_plans:
+        assert len(plan) == 4 and np.array_equal(plan.positions_m[0], prior[0])
+        assert np.array_equal(plan.positions_m[1], ex.grasp_point)
+    # the last rollout is a real full-plan success: every task row under freeze_m, and it is the solution
+    fb = world.feedback(ex.solution)
+    assert ex.solution is out["plans"][-1] and fb.holding[2] and np.all(fb.object_error_m[2:] < ex.freeze_m)
+    assert ex.phase == "task"
+    with pytest.raises(AskTellOrderError, match="solved"):
+        ex.ask()
+
+
+def test_a_prior_that_works_is_done_after_its_replay():
+    world, problem = setup(noise=0.0, object_noise=0.0)
+    ex = view(problem)
+    out = run(ex, world)
+    assert out["asks"] == 1 and ex.done and np.array_equal(ex.solution.positions_m, out["plans"][0].positions_m)
+
+
+def scripted_registry(grasp_step):
+    """ours-bo whose grasp optimizer jumps from the prior's grasp point straight to ``x0 + grasp_step``."""
+
+    class Jump(ScriptedOptimizer):
+        def __init__(self, bounds, *, seed, x0=None):
+            super().__init__(bounds, seed=seed, x0=x0, steps=[grasp_step])
+
+    return RecordingRegistry({("optimizers", "jump"): Jump})
+
+
+@pytest.mark.parametrize("task", ["pick", "move"])
+def test_no_confirmation_rollouts_after_the_grasp(task):
+    # an exact prior except for the grasp row: once the grasp holds, pick (whose grasp plan covers every row) is
+    # done in that very rollout; move freezes its lift row from it and needs one full plan for the place row
+    world = FakeWorld(task=task, cup_m=CUP, goal_m=GOAL)
+    problem = world.problem(noise_m=0.0, object_noise_m=0.0, rng=np.random.default_rng(0))
+    hand = problem.subtask.prior.hand
+    pos = hand.positions_m.copy()
+    pos[1] += [0.0, 0.06, 0.0]  # the prior grasps 6 cm beside the cup
+    problem = type(problem)(
+        subtask=type(problem.subtask)(prior=problem.subtask.prior.with_hand_positions(pos), grasp_index=1),
+        workspace=WORKSPACE,
+        reward_unit="m",
+    )
+    reg = scripted_registry(np.array([0.0, -0.06, 0.0]))
+    ex = reg.create("explorers", "ours-bo", problem, registry=reg, seed=0, grasp_optimizer="jump")
+    out = run(ex, world)
+    assert out["grasp_at"] == 2 and ex.done
+    assert out["asks"] == (2 if task == "pick" else 3)
+    if task == "move":
+        assert out["plans"][-1].positions_m[2].tolist() == WORKSPACE.clip(pos)[2].tolist()  # lift row kept
+
+
+def test_components_are_created_by_name_through_the_registry():
+    world, problem = setup()
+
+    class Probe(ScriptedOptimizer):
+        pass
+
+    reg = RecordingRegistry({("optimizers", "probe"): Probe})
+    ex = view(problem, registry=reg, sampler="uniform", local_optimizer="probe", task_optimizer="probe")
+    assert isinstance(ex.sampler, UniformSampler)
+    run(ex, world, budget=60)
+    names = {(c[0], c[1]) for c in reg.created}
+    assert ("samplers", "uniform") in names and ("optimizers", "probe") in names
+    assert ("optimizers", "bo") not in names
+    for _family, _name, args, kwargs, _obj in reg.made("optimizers"):
+        assert set(kwargs) >= {"seed", "x0"} and args[0].contains(kwargs["x0"])
+    # the defaults are "view" and "bo", with the task default kappa 1.0 (see SplitExplorer)
+    reg2 = RecordingRegistry()
+    ex2 = view(problem, registry=reg2)
+    assert isinstance(ex2.sampler, ViewSampler)
+    run(ex2, world, budget=30)
+    bos = [c for c in reg2.made("optimizers", "bo")]
+    assert bos and all(isinstance(c[4], BayesianOptimizer) for c in bos)
+
+
+def test_same_seed_gives_the_same_plans():
+    world, problem = setup()
+    a = run(view(problem, seed=3), world, budget=25)["plans"]
+    b = run(view(problem, seed=3), world, budget=25)["plans"]
+    c = run(view(problem, seed=4), world, budget=25)["plans"]
+    assert len(a) == len(b) and all(np.array_equal(p.positions_m, q.positions_m) for p, q in zip(a, b, strict=True))
+    assert any(not np.array_equal(p.positions_m, q.positions_m) for p, q in zip(a, c, strict=False))
+
+
+def test_bad_parameters_are_reported():
+    _, problem = setup()
+    with pytest.raises(SpecError, match="epsilon_m"):
+        ViewExplorer(problem, registry=Registry(), seed=0, epsilon_m=0.0)
+    with pytest.raises(SpecError, match="local_objective"):
+        ViewExplorer(problem, registry=Registry(), seed=0, local_objective="best")
+    with pytest.raises(PluginInterfaceError, match="bad parameters"):
+        Registry().create("explorers", "view", problem, registry=Registry(), seed=0, bogus=1)
+    assert isinstance(Registry().create("explorers", "ours-bo", problem, registry=Registry(), seed=0), SplitBOExplorer)
+
+
+def test_split_explorers_share_their_split_defaults():
+    base = inspect.signature(SplitExplorer).parameters
+    for cls in (ViewExplorer, SplitBOExplorer):
+        params = inspect.signature(cls).parameters
+        for name in (
+            "delta_m",
+            "object_margin_m",
+            "task_optimizer",
+            "task_optimizer_params",
+            "task_delta_m",
+            "freeze_m",
+        ):
+            assert params[name].default == base[name].default, (cls.__name__, name)

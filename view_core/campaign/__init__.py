@@ -1,0 +1,47 @@
+"""Ablation campaigns: TOML specs expanded into seeded trials, run serially or on Ray, stored in SQLite.
+
+- ``load_spec(path, registry=...)`` / ``parse_spec(text)`` -> ``CampaignSpec`` (validated; plugin names checked).
+- ``expand(spec)`` / ``expand_training(spec)`` -> ``PlannedTrial`` (key, seed, ``LearnConfig``); ``trial_seed``.
+- ``ResultStore(path)``: the WAL results database (campaigns, runs, trials, rollouts, artifacts).
+- ``SerialBackend`` / ``RayBackend``: run trials with retries and per-trial timeouts (``RetryPolicy``).
+- ``run_campaign(spec, backend=..., db_path=...)``: plan, skip what is stored, run, stream into the store.
+- ``export(db, out)``: CSV / Parquet of trials or rollouts.
+"""
+
+from view_core.campaign.driver import ProgressState, RichProgress, RunSummary, default_db_path, run_campaign
+from view_core.campaign.export import export
+from view_core.campaign.grid import PlannedTrial, cells, count_trials, expand, expand_training, trial_seed
+from view_core.campaign.runner import Backend, CampaignError, RayBackend, RetryPolicy, SerialBackend, ray_temp_dir
+from view_core.campaign.spec import CampaignSpec, check_plugins, load_spec, parse_spec
+from view_core.campaign.store import ResultStore, TrialRecord
+from view_core.campaign.worker import DEFAULT_ROBOT_FACTORY, DEFAULT_TRIAL_FN, TrialWorker
+
+__all__ = [
+    "Backend",
+    "CampaignError",
+    "CampaignSpec",
+    "DEFAULT_ROBOT_FACTORY",
+    "DEFAULT_TRIAL_FN",
+    "PlannedTrial",
+    "ProgressState",
+    "RayBackend",
+    "ResultStore",
+    "RetryPolicy",
+    "RichProgress",
+    "RunSummary",
+    "SerialBackend",
+    "TrialRecord",
+    "TrialWorker",
+    "cells",
+    "check_plugins",
+    "count_trials",
+    "default_db_path",
+    "expand",
+    "expand_training",
+    "export",
+    "load_spec",
+    "parse_spec",
+    "ray_temp_dir",
+    "run_campaign",
+    "trial_seed",
+]

@@ -1,0 +1,161 @@
+"""The ``viewil`` command line: plugins, learn, bench (and campaign / report, see ``view_core.campaign_cli``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from pydantic import ValidationError
+
+from view_core.errors import ViewilError
+
+__all__ = ["main", "build_parser"]
+
+
+def _json_line(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, sort_keys=True) + "\n")
+    sys.stdout.flush()
+
+
+def _cmd_plugins(args: argparse.Namespace) -> int:
+    from view_core.registry import Registry
+
+    report = Registry().report()
+    if args.json:
+        _json_line(report)
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="viewil plugins")
+    table.add_column("group")
+    table.add_column("plugins")
+    for family, names in report["plugins"].items():
+        table.add_row(f"viewil.{family}", ", ".join(names) or "-")
+    console = Console()
+    console.print(table)
+    for family, broken in report["broken"].items():
+        for name, err in broken.items():
+            console.print(f"[red]broken[/red] viewil.{family}:{name}: {err}", markup=True, highlight=False)
+    return 0
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    from view_core.config import LearnConfig
+    from view_core.learn import RolloutRecord, run_trial
+
+    config = LearnConfig(
+        task=args.task,
+        robot=args.robot,
+        compressor=args.compressor,
+        explorer=args.explorer,
+        noise_model=args.noise_model,
+        noise_std_m=args.noise,
+        budget=args.budget,
+        residual=args.residual,
+        residual_path=args.residual_path,
+    )
+    from rich.console import Console
+
+    console = Console(stderr=True)
+
+    def show(rec: RolloutRecord) -> None:
+        flag = "[green]success[/green]" if rec.physics_success else ""
+        console.print(
+            f"rollout {rec.index + 1:3d}  subtask {rec.subtask}  {rec.phase:5s}  best reward {rec.best_reward:8.1f}"
+            f"  holding {'yes' if rec.holding_grasp else 'no ':3s}  {rec.wall_s * 1000:5.0f} ms {flag}",
+            highlight=False,
+        )
+
+    result = run_trial(config, args.seed, on_rollout=None if args.quiet else show)
+    summary = result.summary()
+    console.print(
+        f"[bold]{config.task}[/bold] seed {args.seed}: "
+        + ("[green]success[/green]" if result.success else "[red]failure[/red]")
+        + f" after {result.rollouts} rollouts ({result.grasp_rollouts} grasp, {result.task_rollouts} task),"
+        f" {result.waypoints} waypoints, {result.wall_s:.2f} s — {result.physics_reason}",
+        highlight=False,
+    )
+    if args.json:
+        _json_line(summary)
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from view_core.bench import print_table, run_bench
+
+    rows = run_bench(robot=args.robot, rollouts=args.rollouts, trials=args.trials, seed=args.seed)
+    if args.json:
+        _json_line(rows)
+    else:
+        print_table(rows)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="viewil", description="VIEW: visual imitation learning with waypoints")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    plugins = sub.add_parser("plugins", help="list registered plugins")
+    psub = plugins.add_subparsers(dest="plugins_command", required=True)
+    plist = psub.add_parser("list", help="group -> names, and broken plugins with their error")
+    plist.add_argument("--json", action="store_true")
+    plist.set_defaults(func=_cmd_plugins)
+
+    learn = sub.add_parser("learn", help="learn one task from one simulated demonstration")
+    learn.add_argument("--task", choices=["pick", "push", "move"], required=True)
+    learn.add_argument("--noise", type=float, default=0.15, help="Gaussian prior noise sigma, metres (default 0.15)")
+    learn.add_argument("--noise-model", choices=["none", "gaussian", "tanh"], default="gaussian")
+    learn.add_argument("--seed", type=int, default=0)
+    learn.add_argument("--budget", type=int, default=100, help="rollouts in total (default 100)")
+    learn.add_argument("--compressor", default="squishe")
+    learn.add_argument("--explorer", default="view")
+    learn.add_argument("--robot", default="pybullet-panda")
+    learn.add_argument("--residual", default=None, help="residual plugin name (needs --residual-path)")
+    learn.add_argument("--residual-path", default=None)
+    learn.add_argument("--json", action="store_true", help="end with one JSON line of the summary")
+    learn.add_argument("--quiet", action="store_true", help="no per-rollout progress")
+    learn.set_defaults(func=_cmd_learn)
+
+    bench = sub.add_parser("bench", help="rollout and trial timings of a simulated robot")
+    bench.add_argument("--robot", default="pybullet-panda")
+    bench.add_argument("--rollouts", type=int, default=30, help="rollouts timed per task")
+    bench.add_argument("--trials", type=int, default=5, help="learn trials timed per task")
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=_cmd_bench)
+
+    try:
+        from view_core.campaign_cli import add_parsers
+    except ImportError:  # pragma: no cover - the campaign module is part of the package; this guards partial installs
+        pass
+    else:
+        add_parsers(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        sys.stderr.write(f"viewil: invalid configuration: {loc}: {first['msg']}\n")
+        return 2
+    except ViewilError as exc:
+        sys.stderr.write(f"viewil: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("viewil: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,251 @@
+"""The learn loop: demonstration -> prior -> noise -> compress -> split -> grasp and task exploration.
+
+``run_trial(config, seed)`` is a pure function of its arguments (the campaign engine relies on it): every random
+choice draws from generators spawned from ``seed`` in a fixed order — scene, demonstration, noise, object-estimate
+noise, explorer — so variants that differ only in compressor or explorer see the same distorted prior.
+Every executed rollout counts against the budget, the first prior replay included.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from view_core.config import LearnConfig
+from view_core.errors import ShapeError
+from view_core.interfaces import Compressor, Demonstrator, ExplorationProblem, Explorer, Residual, Robot
+from view_core.model import Demonstration, Feedback, Plan, Prior, Subtask
+from view_core.noise import make_noise
+from view_core.registry import Registry
+from view_core.reward import RewardModel
+from view_core.split import split_prior
+from view_core.tasks import judge
+
+__all__ = ["RolloutRecord", "TrialResult", "run_trial", "prepare_prior"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class RolloutRecord:
+    """One executed rollout, for learning curves. rewards: per waypoint of the explored subtask's plan."""
+
+    index: int
+    subtask: int
+    phase: str
+    rewards: list[float]
+    best_reward: float
+    holding_grasp: bool
+    physics_success: bool
+    object_lost: bool
+    sim_steps: int
+    wall_s: float
+
+
+@dataclass(kw_only=True)
+class TrialResult:
+    """The outcome of one trial. success = the explorer converged on every subtask AND physics agrees."""
+
+    task: str
+    seed: int
+    success: bool
+    rollouts: int
+    grasp_rollouts: int
+    task_rollouts: int
+    waypoints: int
+    wall_s: float
+    explorer_done: bool
+    physics_success: bool
+    physics_reason: str
+    object_lost_rollouts: int
+    prior_waypoints_m: list[list[float]]
+    solution_waypoints_m: list[list[float]] | None
+    true_waypoints_m: list[list[float]]
+    log: list[RolloutRecord] = field(default_factory=list)
+    error: str | None = None
+
+    def summary(self) -> dict[str, Any]:
+        """The headline numbers, JSON-ready (what ``viewil learn --json`` prints)."""
+        keys = (
+            "success",
+            "rollouts",
+            "grasp_rollouts",
+            "task_rollouts",
+            "waypoints",
+            "wall_s",
+            "seed",
+            "task",
+            "explorer_done",
+            "physics_success",
+            "physics_reason",
+            "object_lost_rollouts",
+            "error",
+        )
+        return {k: getattr(self, k) for k in keys}
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def prepare_prior(
+    config: LearnConfig,
+    demo: Demonstration,
+    registry: Registry,
+    noise_rng: np.random.Generator,
+    object_rng: np.random.Generator,
+) -> tuple[Prior, np.ndarray]:
+    """Distort, compress and (optionally) correct the demonstration's prior.
+
+    Returns the compressed prior and the kept sample indices (K,) into the dense demonstration.
+    """
+    noisy = make_noise(config.noise_model, std_m=config.noise_std_m).distort(demo, noise_rng)
+    offset = object_rng.normal(0.0, config.object_noise_std_m, size=3)
+    obj = noisy.obj
+    noisy = Prior(
+        hand=noisy.hand,
+        obj=type(obj)(tag=obj.tag, times_s=obj.times_s, positions_m=obj.positions_m + offset, pixels=obj.pixels),
+    )
+    compressor: Compressor = registry.create("compressors", config.compressor, **config.compressor_params)
+    kept = np.asarray(compressor.compress(noisy.hand), dtype=np.int64)
+    if kept.ndim != 1 or kept.size == 0 or kept[0] != 0 or np.any(np.diff(kept) <= 0):
+        raise ShapeError(
+            f"compressor {config.compressor!r} returned invalid indices {kept.tolist()}: "
+            "expected strictly increasing indices starting at 0"
+        )
+    prior = noisy.take(kept)
+    if config.residual is not None:
+        if config.residual_path is None:
+            raise ShapeError("LearnConfig.residual_path: a residual needs the path of a trained model")
+        cls = registry.load("residuals", config.residual)
+        residual: Residual = cls.load(config.residual_path)
+        p = prior.hand.positions_m.copy()
+        p[1:] = p[1:] + residual.predict(p[1:])
+        prior = prior.with_hand_positions(p)
+    return prior, kept
+
+
+def _full_plan(prefix: list[Plan], sub: Subtask, plan: Plan) -> tuple[Plan, int]:
+    """Prepend the solved earlier subtasks to a subtask plan; returns the plan and the row where ``plan`` starts."""
+    if not prefix:
+        return Plan(positions_m=plan.positions_m, gripper=plan.gripper, index=plan.index + sub.offset), 0
+    pos = [p.positions_m for p in prefix] + [plan.positions_m]
+    grip = [p.gripper for p in prefix] + [plan.gripper]
+    idx = [p.index for p in prefix] + [plan.index + sub.offset]
+    start = sum(len(p) for p in prefix)
+    return Plan(positions_m=np.concatenate(pos), gripper=np.concatenate(grip), index=np.concatenate(idx)), start
+
+
+def run_trial(
+    config: LearnConfig,
+    seed: int,
+    *,
+    registry: Registry | None = None,
+    robot: Robot | None = None,
+    on_rollout: Callable[[RolloutRecord], None] | None = None,
+) -> TrialResult:
+    """Learn ``config.task`` from one simulated demonstration. A passed ``robot`` is used (and left open)."""
+    t0 = time.perf_counter()
+    registry = registry or Registry()
+    seq_scene, seq_demo, seq_noise, seq_object, seq_explore = np.random.SeedSequence(seed).spawn(5)
+    rng_scene, rng_demo = np.random.default_rng(seq_scene), np.random.default_rng(seq_demo)
+    rng_noise, rng_object = np.random.default_rng(seq_noise), np.random.default_rng(seq_object)
+    own_robot = robot is None
+    world: Robot = robot if robot is not None else registry.create("robots", config.robot, **config.robot_params)
+    try:
+        world.connect()
+        if not isinstance(world, Demonstrator):
+            raise ShapeError(f"robot {config.robot!r} cannot record demonstrations; learn needs a simulated world")
+        scene = world.sample_scene(config.task, rng_scene)
+        world.reset(seed=seed, scene=scene)
+        demo = world.demonstrate(config.task, scene, rng_demo)
+        prior, _kept = prepare_prior(config, demo, registry, rng_noise, rng_object)
+        subtasks = split_prior(prior)
+        camera = world.camera
+        reward = RewardModel(
+            unit=config.reward_unit if camera is not None else "m",
+            max_px=camera.diagonal_px / 2 if camera is not None else 400.0,
+        )
+        seeds = seq_explore.spawn(len(subtasks))
+        prefix: list[Plan] = []
+        log: list[RolloutRecord] = []
+        counts = {"grasp": 0, "task": 0}
+        lost = 0
+        explorer_done = True
+        last_physics = (False, "no rollout ran")
+        for k, sub in enumerate(subtasks):
+            problem = ExplorationProblem(subtask=sub, workspace=world.workspace, reward_unit=reward.unit)
+            explorer: Explorer = registry.create(
+                "explorers", config.explorer, problem, registry=registry, seed=seeds[k], **config.explorer_params
+            )
+            while not explorer.done and len(log) < config.budget:
+                phase = explorer.phase
+                plan = explorer.ask()
+                full, start = _full_plan(prefix, sub, plan)
+                world.reset(seed=seed, scene=scene)
+                tr = time.perf_counter()
+                rollout = world.execute(full)
+                rows = slice(start, start + len(plan))
+                fb_full = reward.feedback(prior.obj, full, rollout)
+                fb = Feedback(
+                    plan=plan,
+                    rewards=fb_full.rewards[rows],
+                    object_error_m=fb_full.object_error_m[rows],
+                    holding=fb_full.holding[rows],
+                    object_lost=rollout.object_lost,
+                    rollout=rollout,
+                )
+                explorer.tell(fb)
+                last_physics = judge(demo.task, rollout) if k == len(subtasks) - 1 else (False, "earlier subtask")
+                counts[phase if phase in counts else "task"] += 1
+                lost += int(rollout.object_lost)
+                g = sub.grasp_index + 1
+                rec = RolloutRecord(
+                    index=len(log),
+                    subtask=k,
+                    phase=phase,
+                    rewards=[float(r) for r in fb.rewards],
+                    best_reward=float(np.max(fb.rewards)),
+                    holding_grasp=bool(fb.holding[min(g, len(fb.holding) - 1)]),
+                    physics_success=bool(last_physics[0]),
+                    object_lost=bool(rollout.object_lost),
+                    sim_steps=int(rollout.sim_steps),
+                    wall_s=time.perf_counter() - tr,
+                )
+                log.append(rec)
+                if on_rollout is not None:
+                    on_rollout(rec)
+            if not explorer.done:
+                explorer_done = False
+                break
+            solution = explorer.solution
+            if solution is None:
+                raise ShapeError(f"explorer {config.explorer!r} reported done without a solution")
+            prefix.append(
+                Plan(positions_m=solution.positions_m, gripper=solution.gripper, index=solution.index + sub.offset)
+            )
+        # the last subtask's solution overlaps the next start row only when subtasks chain; dedupe nothing here
+        solved = np.concatenate([p.positions_m for p in prefix]).tolist() if explorer_done else None
+        physics_ok, reason = last_physics
+        return TrialResult(
+            task=config.task,
+            seed=seed,
+            success=bool(explorer_done and physics_ok),
+            rollouts=len(log),
+            grasp_rollouts=counts["grasp"],
+            task_rollouts=counts["task"],
+            waypoints=len(prior),
+            wall_s=time.perf_counter() - t0,
+            explorer_done=explorer_done,
+            physics_success=bool(physics_ok),
+            physics_reason=reason,
+            object_lost_rollouts=lost,
+            prior_waypoints_m=prior.hand.positions_m.tolist(),
+            solution_waypoints_m=solved,
+            true_waypoints_m=demo.true_waypoints_m.tolist(),
+            log=log,
+        )
+    finally:
+        if own_robot:
+            world.close()

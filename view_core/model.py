@@ -1,0 +1,428 @@
+"""The data model: trajectories, priors, plans, rollouts and tasks.
+
+Conventions, everywhere in viewil:
+- positions are metres in the robot base frame, shape (N, 3);
+- pixels are (u, v) image coordinates of the fixed camera, shape (N, 2), float;
+- times are seconds from the start of the recording or rollout, shape (N,);
+- ``contact`` is what the *demonstrator* did (its hand touches the object) and ``gripper`` is what the *robot* is
+  commanded to do (0 = open, 1 = closed). They are separate channels and never stand in for each other.
+
+Every container is a frozen keyword-only dataclass that validates and freezes its arrays on construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from view_core.arrays import as_array
+from view_core.errors import ShapeError
+
+__all__ = [
+    "Box",
+    "Camera",
+    "Trajectory",
+    "ObjectTrack",
+    "Prior",
+    "Demonstration",
+    "Scene",
+    "TaskSpec",
+    "TaskKind",
+    "Plan",
+    "RolloutResult",
+    "Subtask",
+    "Feedback",
+]
+
+TaskKind = Literal["pick", "push", "move"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Box:
+    """An axis-aligned box. lower, upper: (d,) float64, same units as the points it bounds."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self) -> None:
+        lo = as_array("Box.lower", self.lower, (None,))
+        hi = as_array("Box.upper", self.upper, (lo.shape[0],))
+        if np.any(hi < lo):
+            raise ShapeError(f"Box: upper {hi.tolist()} is below lower {lo.tolist()}")
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+
+    @property
+    def dim(self) -> int:
+        return int(self.lower.shape[0])
+
+    def clip(self, x: np.ndarray) -> np.ndarray:
+        return np.clip(x, self.lower, self.upper)
+
+    def contains(self, x: np.ndarray, *, tol: float = 1e-12) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        return np.all((x >= self.lower - tol) & (x <= self.upper + tol), axis=-1)
+
+    def intersect(self, other: Box) -> Box:
+        lo = np.maximum(self.lower, other.lower)
+        hi = np.minimum(self.upper, other.upper)
+        return Box(lower=lo, upper=np.maximum(hi, lo))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Camera:
+    """A pinhole RGB-D camera fixed in the robot base frame.
+
+    world_from_camera: (4, 4) float64, the camera pose; camera axes are OpenCV's (x right, y down, z forward).
+    """
+
+    width_px: int
+    height_px: int
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+    world_from_camera: np.ndarray
+
+    def __post_init__(self) -> None:
+        T = as_array("Camera.world_from_camera", self.world_from_camera, (4, 4))
+        object.__setattr__(self, "world_from_camera", T)
+        if self.width_px <= 0 or self.height_px <= 0:
+            raise ShapeError(f"Camera: image size must be positive, got {self.width_px}x{self.height_px}")
+
+    @property
+    def diagonal_px(self) -> float:
+        return float(np.hypot(self.width_px, self.height_px))
+
+    def project(self, points_m: np.ndarray) -> np.ndarray:
+        """points_m: (N, 3) metres, base frame -> (N, 2) pixels. Points behind the camera give NaN."""
+        p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
+        R, t = self.world_from_camera[:3, :3], self.world_from_camera[:3, 3]
+        pc = (p - t) @ R  # camera frame: R^T (p - t)
+        z = pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.fx_px * pc[:, 0] / z + self.cx_px
+            v = self.fy_px * pc[:, 1] / z + self.cy_px
+        uv = np.stack([u, v], axis=1)
+        uv[z <= 0] = np.nan
+        return uv
+
+    def depth(self, points_m: np.ndarray) -> np.ndarray:
+        """points_m: (N, 3) -> (N,) depth along the optical axis, metres."""
+        p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
+        R, t = self.world_from_camera[:3, :3], self.world_from_camera[:3, 3]
+        return ((p - t) @ R)[:, 2]
+
+    def deproject(self, pixels: np.ndarray, depth_m: np.ndarray) -> np.ndarray:
+        """pixels: (N, 2), depth_m: (N,) along the optical axis -> (N, 3) metres, base frame."""
+        uv = np.atleast_2d(np.asarray(pixels, dtype=np.float64))
+        d = np.asarray(depth_m, dtype=np.float64).reshape(-1)
+        x = (uv[:, 0] - self.cx_px) / self.fx_px * d
+        y = (uv[:, 1] - self.cy_px) / self.fy_px * d
+        pc = np.stack([x, y, d], axis=1)
+        R, t = self.world_from_camera[:3, :3], self.world_from_camera[:3, 3]
+        return pc @ R.T + t
+
+
+def _times(name: str, value: Any) -> np.ndarray:
+    t = as_array(name, value, (None,))
+    if t.shape[0] > 1 and np.any(np.diff(t) <= 0):
+        i = int(np.argmax(np.diff(t) <= 0))
+        raise ShapeError(f"{name}: times must be strictly increasing; t[{i}]={t[i]} >= t[{i + 1}]={t[i + 1]}")
+    return t
+
+
+@dataclass(frozen=True, kw_only=True)
+class Trajectory:
+    """A timed hand path.
+
+    times_s: (N,) seconds, strictly increasing; positions_m: (N, 3) metres, base frame;
+    contact: (N,) bool, the demonstrator touches the object; gripper: (N,) float in [0, 1], the robot's command.
+    """
+
+    times_s: np.ndarray
+    positions_m: np.ndarray
+    contact: np.ndarray
+    gripper: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = _times("Trajectory.times_s", self.times_s)
+        n = t.shape[0]
+        object.__setattr__(self, "times_s", t)
+        object.__setattr__(self, "positions_m", as_array("Trajectory.positions_m", self.positions_m, (n, 3)))
+        object.__setattr__(self, "contact", as_array("Trajectory.contact", self.contact, (n,), dtype=bool))
+        g = as_array("Trajectory.gripper", self.gripper, (n,))
+        if np.any((g < 0) | (g > 1)):
+            raise ShapeError("Trajectory.gripper: commands must lie in [0, 1]")
+        object.__setattr__(self, "gripper", g)
+
+    def __len__(self) -> int:
+        return int(self.times_s.shape[0])
+
+    def take(self, indices: np.ndarray) -> Trajectory:
+        i = np.asarray(indices, dtype=np.int64)
+        return Trajectory(
+            times_s=self.times_s[i], positions_m=self.positions_m[i], contact=self.contact[i], gripper=self.gripper[i]
+        )
+
+    def with_positions(self, positions_m: np.ndarray) -> Trajectory:
+        return replace(self, positions_m=positions_m)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ObjectTrack:
+    """Where the manipulated object was, sample by sample.
+
+    times_s: (N,); positions_m: (N, 3) metres, base frame; pixels: (N, 2) or None when there is no camera.
+    """
+
+    tag: str
+    times_s: np.ndarray
+    positions_m: np.ndarray
+    pixels: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        t = _times("ObjectTrack.times_s", self.times_s)
+        n = t.shape[0]
+        object.__setattr__(self, "times_s", t)
+        object.__setattr__(self, "positions_m", as_array("ObjectTrack.positions_m", self.positions_m, (n, 3)))
+        if self.pixels is not None:
+            object.__setattr__(self, "pixels", as_array("ObjectTrack.pixels", self.pixels, (n, 2)))
+
+    def take(self, indices: np.ndarray) -> ObjectTrack:
+        i = np.asarray(indices, dtype=np.int64)
+        px = None if self.pixels is None else self.pixels[i]
+        return ObjectTrack(tag=self.tag, times_s=self.times_s[i], positions_m=self.positions_m[i], pixels=px)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Prior:
+    """What was extracted from one demonstration: the hand path and the object's track, sample-aligned."""
+
+    hand: Trajectory
+    obj: ObjectTrack
+
+    def __post_init__(self) -> None:
+        if len(self.hand) != self.obj.times_s.shape[0]:
+            raise ShapeError(f"Prior: hand has {len(self.hand)} samples but obj has {self.obj.times_s.shape[0]}")
+        if not np.allclose(self.hand.times_s, self.obj.times_s):
+            raise ShapeError("Prior: hand and object tracks must share their sample times")
+
+    @property
+    def tag(self) -> str:
+        return self.obj.tag
+
+    def __len__(self) -> int:
+        return len(self.hand)
+
+    def take(self, indices: np.ndarray) -> Prior:
+        return Prior(hand=self.hand.take(indices), obj=self.obj.take(indices))
+
+    def with_hand_positions(self, positions_m: np.ndarray) -> Prior:
+        return replace(self, hand=self.hand.with_positions(positions_m))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    """Where things are before a rollout. object_position_m: (3,) the object's base position, metres."""
+
+    object_position_m: np.ndarray
+    object_yaw_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "object_position_m", as_array("Scene.object_position_m", self.object_position_m, (3,)))
+
+
+@dataclass(frozen=True, kw_only=True)
+class TaskSpec:
+    """What success means, judged from the object's physical state (independent of the reward).
+
+    goal_m: (3,) where the object should end (for pick: its lifted position; only the rise is judged).
+    """
+
+    kind: TaskKind
+    goal_m: np.ndarray
+    tolerance_m: float = 0.04
+    lift_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("pick", "push", "move"):
+            raise ShapeError(f"TaskSpec.kind: expected one of pick, push, move; got {self.kind!r}")
+        object.__setattr__(self, "goal_m", as_array("TaskSpec.goal_m", self.goal_m, (3,)))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Demonstration:
+    """A recorded demonstration and its ground truth.
+
+    keyframes: (K,) int, indices into the prior's samples of the demonstrator's own waypoints (start first);
+    true_waypoints_m: (K, 3) the positions the demonstrator commanded there (the xi* a perfect extraction would give).
+    """
+
+    prior: Prior
+    task: TaskSpec
+    scene: Scene
+    keyframes: np.ndarray
+    true_waypoints_m: np.ndarray
+    camera: Camera | None = None
+
+    def __post_init__(self) -> None:
+        k = as_array("Demonstration.keyframes", self.keyframes, (None,), dtype=np.int64)
+        object.__setattr__(self, "keyframes", k)
+        object.__setattr__(
+            self, "true_waypoints_m", as_array("Demonstration.true_waypoints_m", self.true_waypoints_m, (k.shape[0], 3))
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Plan:
+    """Waypoints for a robot to visit in order, starting from its home pose.
+
+    positions_m: (M, 3) metres, base frame; gripper: (M,) command in [0, 1] applied on arrival at each waypoint
+    (a waypoint where the command goes from open to closed is a grasp: robots approach it from above);
+    index: (M,) int, which prior waypoint each one stands for (aligns the rollout with the demonstration).
+    """
+
+    positions_m: np.ndarray
+    gripper: np.ndarray
+    index: np.ndarray
+
+    def __post_init__(self) -> None:
+        p = as_array("Plan.positions_m", self.positions_m, (None, 3))
+        m = p.shape[0]
+        if m == 0:
+            raise ShapeError("Plan.positions_m: a plan needs at least one waypoint")
+        object.__setattr__(self, "positions_m", p)
+        g = as_array("Plan.gripper", self.gripper, (m,))
+        if np.any((g < 0) | (g > 1)):
+            raise ShapeError("Plan.gripper: commands must lie in [0, 1]")
+        object.__setattr__(self, "gripper", g)
+        object.__setattr__(self, "index", as_array("Plan.index", self.index, (m,), dtype=np.int64))
+
+    def __len__(self) -> int:
+        return int(self.positions_m.shape[0])
+
+    def grasp_rows(self) -> np.ndarray:
+        """Rows where the gripper closes (open -> closed, the robot starts open)."""
+        prev = np.concatenate([[0.0], self.gripper[:-1]])
+        return np.flatnonzero((self.gripper >= 0.5) & (prev < 0.5))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "positions_m": self.positions_m.tolist(),
+            "gripper": self.gripper.tolist(),
+            "index": self.index.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Plan:
+        for key in ("positions_m", "gripper", "index"):
+            if key not in data:
+                raise ShapeError(f"Plan: missing field {key!r}")
+        return cls(positions_m=data["positions_m"], gripper=data["gripper"], index=data["index"])
+
+
+@dataclass(frozen=True, kw_only=True)
+class RolloutResult:
+    """What a robot observed while executing a plan, sampled on arrival at each waypoint (after its gripper action).
+
+    ee_positions_m, object_positions_m: (M, 3) metres; object_pixels: (M, 2) or None;
+    holding: (M,) bool, the gripper holds the object there; object_start_m, object_final_m: (3,) at the
+    start and after the plan settled; object_upright: the object's axis is within ~20 deg of vertical at the end;
+    object_lost: the object left the workspace (flung, fell off the table) and its track is not trustworthy;
+    frames: (F, H, W, 3) uint8 when rendering was asked for, else None.
+    """
+
+    ee_positions_m: np.ndarray
+    object_positions_m: np.ndarray
+    holding: np.ndarray
+    object_start_m: np.ndarray
+    object_final_m: np.ndarray
+    object_upright: bool
+    object_lost: bool = False
+    object_pixels: np.ndarray | None = None
+    sim_steps: int = 0
+    duration_s: float = 0.0
+    frames: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        ee = as_array("RolloutResult.ee_positions_m", self.ee_positions_m, (None, 3))
+        m = ee.shape[0]
+        object.__setattr__(self, "ee_positions_m", ee)
+        object.__setattr__(
+            self, "object_positions_m", as_array("RolloutResult.object_positions_m", self.object_positions_m, (m, 3))
+        )
+        object.__setattr__(self, "holding", as_array("RolloutResult.holding", self.holding, (m,), dtype=bool))
+        object.__setattr__(self, "object_start_m", as_array("RolloutResult.object_start_m", self.object_start_m, (3,)))
+        object.__setattr__(self, "object_final_m", as_array("RolloutResult.object_final_m", self.object_final_m, (3,)))
+        if self.object_pixels is not None:
+            # pixels may be NaN when the object is out of view; that is data, not an error
+            px = as_array("RolloutResult.object_pixels", self.object_pixels, (m, 2), finite=False)
+            object.__setattr__(self, "object_pixels", px)
+
+    def __len__(self) -> int:
+        return int(self.ee_positions_m.shape[0])
+
+
+@dataclass(frozen=True, kw_only=True)
+class Subtask:
+    """One single-object piece of a prior, split at its contact changes.
+
+    prior: the compressed waypoints of this piece (its first is where the piece starts);
+    grasp_index: row of the first contact waypoint (omega_grasp) within ``prior``;
+    offset: row of this piece's first waypoint in the whole compressed prior.
+    The grasp phase is rows [0, grasp_index + 1]; the task phase rows [grasp_index + 1, end].
+    """
+
+    prior: Prior
+    grasp_index: int
+    offset: int = 0
+
+    def __post_init__(self) -> None:
+        n = len(self.prior)
+        if not 0 < self.grasp_index < n - 1:
+            raise ShapeError(
+                f"Subtask.grasp_index: need a waypoint before and after the grasp; got {self.grasp_index} of {n}"
+            )
+
+    @property
+    def n_waypoints(self) -> int:
+        return len(self.prior)
+
+    @property
+    def grasp_rows(self) -> np.ndarray:
+        return np.arange(0, self.grasp_index + 2)
+
+    @property
+    def task_rows(self) -> np.ndarray:
+        return np.arange(self.grasp_index + 1, self.n_waypoints)
+
+    @property
+    def object_grasp_m(self) -> np.ndarray:
+        """The object's estimated position when the demonstrator grasped it (omega^o_grasp)."""
+        return np.asarray(self.prior.obj.positions_m[self.grasp_index])
+
+
+@dataclass(frozen=True, kw_only=True)
+class Feedback:
+    """What an explorer learns from one rollout of its plan.
+
+    rewards: (M,) per plan waypoint, negative object distance to the demonstration (pixels when the rollout has
+    pixels, else metres), bounded; object_error_m: (M,) the same distance in metres; holding: (M,) bool.
+    """
+
+    plan: Plan
+    rewards: np.ndarray
+    object_error_m: np.ndarray
+    holding: np.ndarray
+    object_lost: bool
+    rollout: RolloutResult
+
+    def __post_init__(self) -> None:
+        m = len(self.plan)
+        object.__setattr__(self, "rewards", as_array("Feedback.rewards", self.rewards, (m,)))
+        object.__setattr__(self, "object_error_m", as_array("Feedback.object_error_m", self.object_error_m, (m,)))
+        object.__setattr__(self, "holding", as_array("Feedback.holding", self.holding, (m,), dtype=bool))

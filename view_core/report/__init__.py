@@ -1,0 +1,59 @@
+"""Campaign reports: paper-style figures (PNG, PDF) and ``report.md`` / ``report.html`` from a results database.
+
+- ``write_report(db_path, out_dir)`` -> ``ReportFiles``: everything, for every campaign in the database.
+- ``load_campaigns(db_path)`` -> ``CampaignData`` (spec, rows, ``CellSummary`` per cell).
+- ``stats``: ``wilson``, ``mean_sem``, ``summarize``, ``percent_change``, ``learning_curve``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from view_core.report.data import CampaignData, load_campaigns
+from view_core.report.stats import CellSummary, learning_curve, mean_sem, percent_change, summarize, wilson
+
+__all__ = [
+    "CampaignData",
+    "CellSummary",
+    "ReportFiles",
+    "learning_curve",
+    "load_campaigns",
+    "mean_sem",
+    "percent_change",
+    "summarize",
+    "wilson",
+    "write_report",
+]
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    markdown: Path
+    html: Path
+    figures: dict[str, dict[str, list[Path]]] = field(default_factory=dict)
+
+    def all(self) -> list[Path]:
+        paths = [self.markdown, self.html]
+        for kinds in self.figures.values():
+            for files in kinds.values():
+                paths.extend(files)
+        return paths
+
+
+def write_report(db_path: str | Path, out_dir: str | Path, *, campaign: str | None = None) -> ReportFiles:
+    """Draw every campaign's figures into ``out_dir`` and write ``report.md`` and ``report.html`` beside them."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    from view_core.report.document import build_blocks, render_html, render_markdown
+    from view_core.report.figures import draw_figures
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    datas = load_campaigns(db_path, campaign=campaign)
+    figures = {d.name: draw_figures(d, out) for d in datas}
+    blocks = build_blocks(datas, figures, db_path=Path(db_path), out=out)
+    md, page = out / "report.md", out / "report.html"
+    md.write_text(render_markdown(blocks), encoding="utf-8")
+    page.write_text(render_html(blocks), encoding="utf-8")
+    return ReportFiles(markdown=md, html=page, figures=figures)

@@ -1,0 +1,288 @@
+"""``report.md`` and ``report.html``: tables and metadata of every campaign, around the figures.
+
+The document is first built as a list of blocks (heading, paragraph, table, image, code), then rendered to both
+formats, so the two always say the same thing.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import html
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from view_core.campaign.grid import TRAIN, format_value
+from view_core.report.data import CampaignData
+from view_core.report.stats import CellSummary, percent_change
+
+__all__ = ["Block", "build_blocks", "render_markdown", "render_html"]
+
+
+@dataclass(frozen=True)
+class Block:
+    kind: str  # h1 h2 h3 p table img code
+    text: str = ""
+    headers: list[str] = field(default_factory=list)
+    rows: list[list[str]] = field(default_factory=list)
+    lang: str = ""
+
+
+def _num(x: float, fmt: str = ".1f") -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
+
+
+def _pm(mean: float, sem: float) -> str:
+    if math.isnan(mean):
+        return "-"
+    return f"{mean:.1f} ± {sem:.1f}" if not math.isnan(sem) else f"{mean:.1f}"
+
+
+def _when(ts: float | None) -> str:
+    return "-" if ts is None else dt.datetime.fromtimestamp(ts).strftime("%Y-%m-%d %H:%M:%S")
+
+
+def _cell_table(rows: list[CellSummary], axes: list[str]) -> Block:
+    headers = [
+        "variant",
+        *axes,
+        "trials",
+        "solved",
+        "success rate [95% CI]",
+        "rollouts",
+        "rollouts (solved)",
+        "grasp / task",
+        "wall s / trial",
+        "errors",
+    ]
+    body = []
+    for s in rows:
+        body.append(
+            [
+                s.label,
+                *[format_value(s.cell.get(a, "-")) for a in axes],
+                str(s.trials),
+                str(s.successes),
+                f"{100 * s.rate:.0f}% [{100 * s.rate_lo:.0f}, {100 * s.rate_hi:.0f}]",
+                _pm(s.rollouts_mean, s.rollouts_sem),
+                _pm(s.solved_rollouts_mean, s.solved_rollouts_sem),
+                f"{_num(s.grasp_rollouts_mean)} / {_num(s.task_rollouts_mean)}",
+                _num(s.wall_mean_s, ".2f"),
+                str(s.errors),
+            ]
+        )
+    return Block("table", headers=headers, rows=body)
+
+
+def _change_table(data: CampaignData) -> Block | None:
+    compare = data.spec.report.compare
+    if not compare:
+        return None
+    base, treat = compare
+    rows = data.main()
+    body = []
+    for b in (s for s in rows if s.variant == base):
+        t = next((s for s in rows if s.variant == treat and s.cell == b.cell), None)
+        if t is None:
+            continue
+        change = percent_change(b.rollouts_mean, t.rollouts_mean)
+        body.append(
+            [
+                ", ".join(f"{k}={format_value(v)}" for k, v in b.cell.items()) or "-",
+                _pm(b.rollouts_mean, b.rollouts_sem),
+                _pm(t.rollouts_mean, t.rollouts_sem),
+                "-" if math.isnan(change) else f"{change:+.1f}%",
+                f"{100 * b.rate:.0f}% → {100 * t.rate:.0f}%",
+            ]
+        )
+    labels = [data.spec.variant_label(base), data.spec.variant_label(treat)]
+    return Block(
+        "table", headers=["cell", f"rollouts: {labels[0]}", f"rollouts: {labels[1]}", "change", "success"], rows=body
+    )
+
+
+def _errors(data: CampaignData, limit: int = 10) -> list[Block]:
+    failed = [t for t in data.trials if t["status"] == "failed"]
+    if not failed:
+        return []
+    body = [[t["key"], str(t["attempts"]), (t["error"] or "").splitlines()[0][:200]] for t in failed[:limit]]
+    more = f" (first {limit} of {len(failed)})" if len(failed) > limit else ""
+    return [Block("h3", f"Errored trials{more}"), Block("table", headers=["trial", "attempts", "error"], rows=body)]
+
+
+def _runs_table(data: CampaignData) -> Block:
+    body = []
+    for r in data.runs:
+        meta = json.loads(r["meta_json"])
+        body.append(
+            [
+                str(r["id"]),
+                r["backend"],
+                str(r["workers"] or "-"),
+                meta.get("machine", {}).get("host", "?"),
+                _when(r["started_at"]),
+                _num(r["wall_s"], ".1f") if r["wall_s"] is not None else "interrupted",
+                str(r["trials_done"]),
+                str(r["trials_failed"]),
+            ]
+        )
+    return Block(
+        "table", headers=["run", "backend", "workers", "host", "started", "wall s", "done", "failed"], rows=body
+    )
+
+
+def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Path) -> list[Block]:
+    spec = data.spec
+    c = spec.campaign
+    blocks = [Block("h2", f"Campaign `{spec.name}`")]
+    if c.description:
+        blocks.append(Block("p", c.description))
+    counts: dict[str, int] = {}
+    for t in data.trials:
+        counts[t["status"]] = counts.get(t["status"], 0) + 1
+    expected = sum(data.expected.values())
+    blocks.append(
+        Block(
+            "p",
+            (
+                f"{counts.get('done', 0)} trials done, {counts.get('failed', 0)} errored, of {expected} planned; "
+                f"{c.trials} per cell, campaign seed {c.seed}, seeds shared by every variant and derived from "
+                f"(stage, {', '.join(spec.seed_axes()) or 'no axis'}, trial index); "
+                f"per-trial timeout {c.timeout_s:g} s, {c.retries} retries."
+            ),
+        )
+    )
+    for kind in ("summary", "change", "learning"):
+        if kind in figures:
+            png, pdf = figures[kind]
+            blocks.append(Block("img", str(png.relative_to(out)), rows=[[str(pdf.relative_to(out))]]))
+    axes = list(spec.axes)
+    main = data.main()
+    if main:
+        blocks += [Block("h3", "Results"), _cell_table(main, axes)]
+    change = _change_table(data)
+    if change is not None and change.rows:
+        blocks += [Block("h3", "Change in rollouts"), change]
+    train = [s for s in data.summaries if s.stage == TRAIN]
+    if train:
+        blocks += [Block("h3", "Residual training stage"), _cell_table(train, axes)]
+    for art in data.artifacts:
+        meta = json.loads(art["meta_json"])
+        stats = {k: v for k, v in meta.items() if k not in ("stats",)}
+        blocks.append(Block("p", f"Artifact `{art['name']}`: `{art['path']}` (sha256 {art['sha256'][:12]}…)"))
+        blocks.append(
+            Block("code", json.dumps({**stats, "fit": meta.get("stats")}, indent=2, sort_keys=True), lang="json")
+        )
+    blocks += _errors(data)
+    blocks += [Block("h3", "Runs"), _runs_table(data)]
+    blocks += [Block("h3", "Spec"), Block("code", spec.text or json.dumps(spec.to_json(), indent=2), lang="toml")]
+    return blocks
+
+
+def _environment(datas: list[CampaignData]) -> list[Block]:
+    metas = [json.loads(r["meta_json"]) for d in datas for r in d.runs]
+    if not metas:
+        return []
+    last = metas[-1]
+    blocks = [Block("h2", "Environment (latest run)")]
+    machine = last.get("machine", {})
+    blocks.append(Block("table", headers=["machine", ""], rows=[[k, str(v)] for k, v in machine.items()]))
+    vers = last.get("versions", {})
+    blocks.append(Block("table", headers=["package", "version"], rows=[[k, str(v)] for k, v in vers.items()]))
+    if last.get("argv"):
+        blocks.append(Block("code", " ".join(last["argv"]), lang="sh"))
+    return blocks
+
+
+def build_blocks(
+    datas: list[CampaignData], figures: dict[str, dict[str, list[Path]]], *, db_path: Path, out: Path
+) -> list[Block]:
+    blocks = [
+        Block("h1", "viewil campaign report"),
+        Block(
+            "p",
+            (
+                f"From `{db_path}`, generated {dt.datetime.now().strftime('%Y-%m-%d %H:%M')}. "
+                "Success rate: trials whose explorer converged and whose physics agreed, over all trials "
+                "(an errored trial counts as unsolved), with the 95% Wilson interval. "
+                "Rollouts: executed rollouts per trial (the first prior replay included; a trial that ran out "
+                "of budget counts its whole budget), mean ± standard error over the trials that ran; "
+                "'rollouts (solved)' over the solved ones only."
+            ),
+        ),
+    ]
+    for data in datas:
+        blocks += _campaign_blocks(data, figures.get(data.name, {}), out)
+    return blocks + _environment(datas)
+
+
+# rendering -------------------------------------------------------------------------------------------------------
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(blocks: list[Block]) -> str:
+    parts = []
+    for b in blocks:
+        if b.kind in ("h1", "h2", "h3"):
+            parts.append("#" * int(b.kind[1]) + " " + b.text)
+        elif b.kind == "p":
+            parts.append(b.text)
+        elif b.kind == "table":
+            lines = [
+                "| " + " | ".join(_md_cell(h) for h in b.headers) + " |",
+                "|" + "|".join(" --- " for _ in b.headers) + "|",
+            ]
+            lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in b.rows]
+            parts.append("\n".join(lines))
+        elif b.kind == "img":
+            pdf = b.rows[0][0] if b.rows else ""
+            parts.append(f"![{b.text}]({b.text})" + (f"  \n([PDF]({pdf}))" if pdf else ""))
+        elif b.kind == "code":
+            parts.append(f"```{b.lang}\n{b.text.rstrip()}\n```")
+    return "\n\n".join(parts) + "\n"
+
+
+def _inline(text: str) -> str:
+    """Escape, then turn `code` spans into <code>."""
+    out, code = [], False
+    for piece in html.escape(text).split("`"):
+        out.append(f"<code>{piece}</code>" if code else piece)
+        code = not code
+    return "".join(out)
+
+
+_CSS = (
+    "body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
+    "table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:.9em}"
+    "th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left}th{background:#f3f3f3}"
+    "pre{background:#f7f7f7;padding:.8em;overflow-x:auto;font-size:.85em}img{max-width:100%}"
+)
+
+
+def render_html(blocks: list[Block], *, title: str = "viewil campaign report") -> str:
+    parts = [
+        f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<style>{_CSS}</style></head><body>"
+    ]
+    for b in blocks:
+        if b.kind in ("h1", "h2", "h3"):
+            parts.append(f"<{b.kind}>{_inline(b.text)}</{b.kind}>")
+        elif b.kind == "p":
+            parts.append(f"<p>{_inline(b.text)}</p>")
+        elif b.kind == "table":
+            head = "".join(f"<th>{html.escape(h)}</th>" for h in b.headers)
+            body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in b.rows)
+            parts.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif b.kind == "img":
+            pdf = b.rows[0][0] if b.rows else ""
+            link = f" <a href='{html.escape(pdf)}'>PDF</a>" if pdf else ""
+            parts.append(
+                f"<figure><img src='{html.escape(b.text)}' alt='{html.escape(b.text)}'>"
+                f"<figcaption>{html.escape(b.text)}{link}</figcaption></figure>"
+            )
+        elif b.kind == "code":
+            parts.append(f"<pre><code>{html.escape(b.text.rstrip())}</code></pre>")
+    parts.append("</body></html>\n")
+    return "\n".join(parts)

@@ -1,0 +1,291 @@
+"""Paper-style figures of a campaign (matplotlib, Agg; PNG and PDF).
+
+- ``summary``: mean rollouts per task and variant with SEM bars, and the success rate with its 95% Wilson interval
+  and the >80% band shaded (the paper's Figs. 5-8). Grouped bars by the ``[report] facet`` axis; with ``[report] x``
+  (the noise study) lines against that axis instead.
+- ``change``: with ``[report] compare = [baseline, treatment]``, both arms' rollouts and the percentage change
+  (the residual study).
+- ``learning``: best reward so far vs rollout (a rollout's reward: the mean of its per-waypoint rewards), mean +- SEM
+  over trials, one panel per facet value.
+
+Figures are built on ``matplotlib.figure.Figure`` directly (no pyplot state), so drawing is safe in any process.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+
+from view_core.campaign.grid import format_value
+from view_core.report.data import CampaignData
+from view_core.report.stats import CellSummary, learning_curve, percent_change
+
+__all__ = ["draw_figures", "rollout_score", "PALETTE"]
+
+#: Okabe-Ito, readable in greyscale and by colour-blind readers
+PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
+LINESTYLES = ("-", "--", ":", "-.")
+MARKERS = ("o", "s", "^", "D", "v", "P")
+_STYLE: dict[str, Any] = {
+    "font.size": 8,
+    "axes.titlesize": 9,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "axes.grid.axis": "y",
+    "grid.alpha": 0.3,
+    "savefig.bbox": "tight",
+}
+SUCCESS_BAND = 80.0
+
+
+@contextmanager
+def _style() -> Iterator[None]:
+    with matplotlib.rc_context(_STYLE):  # type: ignore[arg-type]
+        yield
+
+
+def _facet(spec: Any, s: CellSummary) -> str:
+    facet = spec.report.facet
+    return s.label if facet == "variant" else format_value(s.cell.get(facet, "-"))
+
+
+def _series(spec: Any, s: CellSummary, *, skip: tuple[str, ...]) -> str:
+    extra = [f"{k}={format_value(v)}" for k, v in s.cell.items() if k not in skip]
+    parts = ([] if spec.report.facet == "variant" else [s.label]) + extra
+    return ", ".join(parts) or s.label
+
+
+def _ordered(values: list[str]) -> list[str]:
+    return list(dict.fromkeys(values))
+
+
+def _save(fig: Figure, out: Path, stem: str) -> list[Path]:
+    paths = [out / f"{stem}.png", out / f"{stem}.pdf"]
+    fig.savefig(paths[0], dpi=200)
+    fig.savefig(paths[1])
+    return paths
+
+
+def _nan0(x: float) -> float:
+    return 0.0 if math.isnan(x) else x
+
+
+def _bars(data: CampaignData, out: Path) -> list[Path]:
+    spec, rows = data.spec, data.main()
+    facets = _ordered([_facet(spec, s) for s in rows])
+    skip = (spec.report.facet,)
+    series = _ordered([_series(spec, s, skip=skip) for s in rows])
+    fig = Figure(figsize=(max(6.5, 0.6 * len(facets) * max(1, len(series)) + 3.5), 2.8), layout="constrained")
+    ax_r, ax_s = fig.subplots(1, 2)
+    width = 0.8 / max(1, len(series))
+    for j, name in enumerate(series):
+        xs, rm, rs, sr, lo, hi = [], [], [], [], [], []
+        for i, f in enumerate(facets):
+            hit = [s for s in rows if _facet(spec, s) == f and _series(spec, s, skip=skip) == name]
+            if not hit:
+                continue
+            s = hit[0]
+            xs.append(i + (j - (len(series) - 1) / 2) * width)
+            rm.append(s.rollouts_mean)  # NaN (no trial ran) draws no bar
+            rs.append(_nan0(s.rollouts_sem))
+            sr.append(100 * s.rate)
+            lo.append(100 * max(0.0, s.rate - s.rate_lo))
+            hi.append(100 * max(0.0, s.rate_hi - s.rate))
+        colour = PALETTE[j % len(PALETTE)]
+        ax_r.bar(xs, rm, width, yerr=rs, capsize=2, color=colour, label=name, error_kw={"lw": 0.8})
+        ax_s.bar(xs, sr, width, yerr=[lo, hi], capsize=2, color=colour, label=name, error_kw={"lw": 0.8})
+    for ax in (ax_r, ax_s):
+        ax.set_xticks(range(len(facets)), facets)
+        ax.set_xlabel(spec.report.facet)
+    ax_r.set_ylabel("rollouts to converge (mean ± SEM)")
+    ax_s.set_ylabel("success rate (%), 95% Wilson")
+    ax_s.set_ylim(0, 105)
+    ax_s.axhspan(SUCCESS_BAND, 100, color=PALETTE[2], alpha=0.12, lw=0, label=f"> {SUCCESS_BAND:.0f}% success")
+    fig.legend(*ax_s.get_legend_handles_labels(), loc="outside right upper", frameon=False)
+    fig.suptitle(spec.report.title or f"{spec.name}: rollouts and success", fontsize=9)
+    return _save(fig, out, f"{spec.name}-summary")
+
+
+def _lines(data: CampaignData, out: Path) -> list[Path]:
+    spec, rows = data.spec, data.main()
+    x_axis = spec.report.x
+    assert x_axis is not None
+    facets = _ordered([_facet(spec, s) for s in rows])
+    skip = (spec.report.facet, x_axis)
+    series = _ordered([_series(spec, s, skip=skip) for s in rows])
+    fig = Figure(figsize=(7.0, 4.6), layout="constrained")
+    ax_r, ax_s = fig.subplots(2, 1, sharex=True)
+    for i, f in enumerate(facets):
+        for j, name in enumerate(series):
+            hit = sorted(
+                (s for s in rows if _facet(spec, s) == f and _series(spec, s, skip=skip) == name),
+                key=lambda s: float(s.cell[x_axis]),
+            )
+            if not hit:
+                continue
+            xs = [float(s.cell[x_axis]) for s in hit]
+            style = {
+                "color": PALETTE[i % len(PALETTE)],
+                "ls": LINESTYLES[j % len(LINESTYLES)],
+                "marker": MARKERS[j % len(MARKERS)],
+                "ms": 3.5,
+                "lw": 1.2,
+                "capsize": 2,
+            }
+            label = f"{f} · {name}" if len(series) > 1 else f
+            ax_r.errorbar(
+                xs,
+                [s.rollouts_mean for s in hit],  # NaN where no trial ran: a gap, not a zero
+                yerr=[_nan0(s.rollouts_sem) for s in hit],
+                label=label,
+                **style,
+            )
+            ax_s.errorbar(
+                xs,
+                [100 * s.rate for s in hit],
+                yerr=[
+                    [100 * max(0.0, s.rate - s.rate_lo) for s in hit],
+                    [100 * max(0.0, s.rate_hi - s.rate) for s in hit],
+                ],
+                label=label,
+                **style,
+            )
+    ax_r.set_ylabel("rollouts (mean ± SEM)")
+    ax_s.set_ylabel("success rate (%)")
+    ax_s.set_ylim(0, 105)
+    ax_s.axhspan(SUCCESS_BAND, 100, color=PALETTE[2], alpha=0.12, lw=0)
+    ax_s.set_xlabel(x_axis)
+    ax_s.set_xticks(sorted({float(s.cell[x_axis]) for s in rows}))
+    fig.legend(*ax_r.get_legend_handles_labels(), loc="outside right upper", frameon=False)
+    fig.suptitle(spec.report.title or f"{spec.name}: rollouts and success vs {x_axis}", fontsize=9)
+    return _save(fig, out, f"{spec.name}-summary")
+
+
+def _change(data: CampaignData, out: Path) -> list[Path]:
+    spec = data.spec
+    assert spec.report.compare is not None
+    base, treat = spec.report.compare
+    rows = data.main()
+    pairs = []
+    for b in (s for s in rows if s.variant == base):
+        t = next((s for s in rows if s.variant == treat and s.cell == b.cell), None)
+        if t is not None:
+            pairs.append((b, t))
+    fig = Figure(figsize=(max(4.5, 1.3 * len(pairs) + 2.5), 2.8), layout="constrained")
+    ax = fig.subplots()
+    width = 0.38
+    for k, (b, t) in enumerate(pairs):
+        for j, s in enumerate((b, t)):
+            ax.bar(
+                k + (j - 0.5) * width,
+                _nan0(s.rollouts_mean),
+                width,
+                yerr=_nan0(s.rollouts_sem),
+                capsize=2,
+                color=PALETTE[j],
+                label=s.label if k == 0 else None,
+                error_kw={"lw": 0.8},
+            )
+        change = percent_change(b.rollouts_mean, t.rollouts_mean)
+        top = max(_nan0(b.rollouts_mean) + _nan0(b.rollouts_sem), _nan0(t.rollouts_mean) + _nan0(t.rollouts_sem))
+        if not math.isnan(change):
+            ax.annotate(
+                f"{change:+.0f}%",
+                (k, top),
+                ha="center",
+                va="bottom",
+                fontsize=8,
+                fontweight="bold",
+                xytext=(0, 3),
+                textcoords="offset points",
+            )
+    ax.set_xticks(range(len(pairs)), [", ".join(format_value(v) for v in b.cell.values()) or "-" for b, _ in pairs])
+    ax.set_ylabel("rollouts (mean ± SEM)")
+    ax.margins(y=0.15)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, frameon=False)
+    labels = spec.variant_label(treat), spec.variant_label(base)
+    fig.suptitle(f"{spec.name}: change in rollouts, {labels[0]} vs {labels[1]}", fontsize=9)
+    return _save(fig, out, f"{spec.name}-change")
+
+
+def rollout_score(row: dict[str, Any]) -> float:
+    """A rollout's reward for learning curves: the mean of its per-waypoint rewards.
+
+    Not ``best_reward`` (the maximum over waypoints): the start waypoint, where the object has not moved yet,
+    scores ~0 in every rollout, so its maximum never changes.
+    """
+    rewards = json.loads(row["rewards_json"]) if row.get("rewards_json") else []
+    return float(np.mean(rewards)) if rewards else float(row["best_reward"])
+
+
+def _learning(data: CampaignData, out: Path) -> list[Path] | None:
+    spec = data.spec
+    if not data.rollouts:
+        return None
+    labels = {v: spec.variant_label(v) for v in spec.variants}
+    per_trial: dict[str, list[float]] = {}
+    ident: dict[str, tuple[str, dict[str, Any]]] = {}
+    for r in data.rollouts:
+        per_trial.setdefault(r["key"], []).append(rollout_score(r))
+        ident[r["key"]] = (r["variant"], json.loads(r["cell_json"]))
+    facet = spec.report.facet
+    groups: dict[tuple[str, str], list[list[float]]] = {}
+    for key, rewards in per_trial.items():
+        variant, cell = ident[key]
+        label = labels.get(variant, variant)
+        f = label if facet == "variant" else format_value(cell.get(facet, "-"))
+        extra = [f"{k}={format_value(v)}" for k, v in cell.items() if k != facet]
+        name = ", ".join(([] if facet == "variant" else [label]) + extra)
+        groups.setdefault((f, name), []).append(rewards)
+    # panels and lines in the spec's order (the rollout rows come in key order)
+    order = {value: i for i, value in enumerate(_facet(spec, s) for s in data.main())}
+    facets = sorted(_ordered([f for f, _ in groups]), key=lambda f: order.get(f, len(order)))
+    rank = {n: i for i, n in enumerate(_ordered([_series(spec, s, skip=(facet,)) for s in data.main()]))}
+    names = sorted(_ordered([n for _, n in groups]), key=lambda n: rank.get(n, len(rank)))
+    fig = Figure(figsize=(2.6 * len(facets) + 2.2, 2.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(facets), sharey=True))
+    for ax, f in zip(axes, facets, strict=True):
+        for j, name in enumerate(names):
+            if (f, name) not in groups:
+                continue
+            x, mean, sem = learning_curve(groups[(f, name)])
+            colour = PALETTE[j % len(PALETTE)]
+            ax.plot(x, mean, color=colour, lw=1.2, label=name)
+            if not np.all(np.isnan(sem)):
+                ax.fill_between(x, mean - sem, mean + sem, color=colour, alpha=0.2, lw=0)
+        ax.set_title(f)
+        ax.set_xlabel("rollout")
+    axes[0].set_ylabel("best mean waypoint reward so far")
+    fig.legend(*axes[-1].get_legend_handles_labels(), loc="outside right upper", frameon=False)
+    fig.suptitle(f"{spec.name}: learning curves (mean ± SEM over trials)", fontsize=9)
+    return _save(fig, out, f"{spec.name}-learning")
+
+
+def draw_figures(data: CampaignData, out: str | Path) -> dict[str, list[Path]]:
+    """Draw every figure of one campaign into ``out``; kind -> [png, pdf]. Nothing is drawn without results."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not data.main():
+        return {}
+    figures: dict[str, list[Path]] = {}
+    with _style():
+        figures["summary"] = _lines(data, out) if data.spec.report.x else _bars(data, out)
+        if data.spec.report.compare:
+            figures["change"] = _change(data, out)
+        learning = _learning(data, out)
+        if learning:
+            figures["learning"] = learning
+    return figures
