@@ -45,17 +45,21 @@ def main() -> None:
     ap.add_argument("--explorer", default="view")
     ap.add_argument("--compressor", default="squishe")
     ap.add_argument("--budget", type=int, default=100)
+    ap.add_argument("--explorer-params", default="{}", help="JSON object passed to the explorer")
+    ap.add_argument("--object-noise", type=float, default=None, help="object_noise_std_m (default: LearnConfig's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    jobs = [
-        (
-            {"task": t, "noise_std_m": a.noise, "explorer": a.explorer, "compressor": a.compressor, "budget": a.budget},
-            s,
-        )
-        for t in a.tasks.split(",")
-        for s in range(a.first_seed, a.first_seed + a.seeds)
-    ]
+    base: dict[str, Any] = {
+        "noise_std_m": a.noise,
+        "explorer": a.explorer,
+        "explorer_params": json.loads(a.explorer_params),
+        "compressor": a.compressor,
+        "budget": a.budget,
+    }
+    if a.object_noise is not None:
+        base["object_noise_std_m"] = a.object_noise
+    jobs = [(base | {"task": t}, s) for t in a.tasks.split(",") for s in range(a.first_seed, a.first_seed + a.seeds)]
     with ProcessPoolExecutor(max_workers=a.workers) as pool:
         results = list(pool.map(_trial, jobs))
     rows = []
@@ -77,7 +81,7 @@ def main() -> None:
     if a.json:
         print(json.dumps(rows))
         return
-    print(f"explorer={a.explorer} compressor={a.compressor} noise={a.noise} seeds={a.seeds} budget={a.budget}")
+    print(f"explorer={a.explorer} {a.explorer_params} compressor={a.compressor} noise={a.noise} seeds={a.seeds}")
     print(f"{'task':6s} {'success':>8s} {'rollouts':>9s} {'(ok)':>6s} {'trial s':>8s} {'rollout ms':>10s}")
     for r in rows:
         print(

@@ -66,7 +66,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     def show(rec: RolloutRecord) -> None:
         flag = "[green]success[/green]" if rec.physics_success else ""
         console.print(
-            f"rollout {rec.index + 1:3d}  subtask {rec.subtask}  {rec.phase:5s}  best reward {rec.best_reward:8.1f}"
+            f"rollout {rec.index + 1:3d}  subtask {rec.subtask}  {rec.phase:5s}  reward {rec.score:8.1f}"
             f"  holding {'yes' if rec.holding_grasp else 'no ':3s}  {rec.wall_s * 1000:5.0f} ms {flag}",
             highlight=False,
         )

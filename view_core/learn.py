@@ -30,13 +30,18 @@ __all__ = ["RolloutRecord", "TrialResult", "run_trial", "prepare_prior"]
 
 @dataclass(frozen=True, kw_only=True)
 class RolloutRecord:
-    """One executed rollout, for learning curves. rewards: per waypoint of the explored subtask's plan."""
+    """One executed rollout, for learning curves.
+
+    rewards: per waypoint of the explored subtask's plan; score: their mean over the waypoints after the start (the
+    start never moves the object, so it carries no signal); positions_m: the executed plan's waypoints, metres.
+    """
 
     index: int
     subtask: int
     phase: str
     rewards: list[float]
-    best_reward: float
+    score: float
+    positions_m: list[list[float]]
     holding_grasp: bool
     physics_success: bool
     object_lost: bool
@@ -206,7 +211,8 @@ def run_trial(
                     subtask=k,
                     phase=phase,
                     rewards=[float(r) for r in fb.rewards],
-                    best_reward=float(np.max(fb.rewards)),
+                    score=float(np.mean(fb.rewards[1:])) if len(fb.rewards) > 1 else float(fb.rewards[0]),
+                    positions_m=full.positions_m.tolist(),
                     holding_grasp=bool(fb.holding[min(g, len(fb.holding) - 1)]),
                     physics_success=bool(last_physics[0]),
                     object_lost=bool(rollout.object_lost),

@@ -79,8 +79,9 @@ class PriorReplay(_OnePlanExplorer):
 class UnifiedBO(_OnePlanExplorer):
     """One optimizer over every waypoint after the start at once (dimension 3 (n - 1)): the no-split ablation.
 
-    Each row is boxed ``prior +- delta_m`` within the workspace, x0 = the prior; the value is the sum of the rows'
-    rewards. Done when one rollout holds the object at row g+1 and has every task row (g+1..n-1) under
+    Each row is boxed ``prior +- delta_m`` within the workspace, x0 = the prior; the value is the sum over those
+    rows of minus the object error (``objective="error"``, as the split explorers' task phase) or of the rewards
+    (``"reward"``). Done when one rollout holds the object at row g+1 and has every task row (g+1..n-1) under
     ``freeze_m``: the split explorers' success test, so the comparison is about the search, not the criterion
     (rows before the grasp see a static object, whose error is only the object estimate's).
 
@@ -88,7 +89,7 @@ class UnifiedBO(_OnePlanExplorer):
     defaults (``TASK_OPTIMIZER_DEFAULTS``), since the summed reward is dense like theirs. BO's ask cost grows with
     dimension and history; the learn loop's rollout budget bounds the history.
     delta_m=0.3: the split explorers' task box half-width, so both search the same region per row.
-    freeze_m=0.02: the split explorers' default.
+    freeze_m=0.025, objective="error": the split explorers' defaults (see ``SplitExplorer``).
     """
 
     def __init__(
@@ -100,11 +101,15 @@ class UnifiedBO(_OnePlanExplorer):
         optimizer: str = "bo",
         optimizer_params: dict[str, Any] | None = None,
         delta_m: float = 0.3,
-        freeze_m: float = 0.02,
+        freeze_m: float = 0.025,
+        objective: str = "error",
     ) -> None:
         super().__init__(problem, registry=registry, seed=seed)
         self.delta_m = check_real("UnifiedBO", "delta_m", delta_m, low=0.0)
         self.freeze_m = check_real("UnifiedBO", "freeze_m", freeze_m, low=0.0, strict=True)
+        if objective not in ("error", "reward"):
+            raise SpecError(f"UnifiedBO.objective: expected 'error' or 'reward', got {objective!r}", key="objective")
+        self.objective = objective
         ws = problem.workspace
         rows = self._prior[1:]
         boxes = [Box(lower=p - self.delta_m, upper=p + self.delta_m).intersect(ws) for p in rows]
@@ -130,7 +135,8 @@ class UnifiedBO(_OnePlanExplorer):
     def tell(self, feedback: Feedback) -> None:
         plan = self._check_tell(feedback)
         assert self._x is not None
-        self._opt.tell(self._x, float(np.sum(feedback.rewards[1:])))
+        values = feedback.rewards if self.objective == "reward" else -np.asarray(feedback.object_error_m)
+        self._opt.tell(self._x, float(np.sum(values[1:])))
         k = self.problem.subtask.grasp_index + 1
         held = bool(feedback.holding[k]) and not feedback.object_lost
         if held and bool(np.all(feedback.object_error_m[k:] < self.freeze_m)):

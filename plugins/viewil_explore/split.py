@@ -43,9 +43,17 @@ class SplitExplorer(Explorer):
         and smooth, so exploiting pays: 13 vs 22 asks to reach 2 cm from a waypoint 0.1 m/axis off, 20 seeds).
       task_delta_m=0.3: half-width of each task row's box around its prior waypoint: 2 sigma at the default prior
         noise of 0.15 m per axis (a box that misses the true waypoint can never freeze the row).
-      freeze_m=0.02: a task row freezes under this object error. Success is judged at 4 cm from the goal, and the
-        error is measured against the demonstration's object estimate, itself off by ~1-2 cm (object noise 1 cm per
-        axis) and a placed object shifts 0.25-1.1 cm in the grasp (SIM-NOTES): 2 cm keeps the sum inside 4 cm.
+      freeze_m=0.025: a task row freezes under this object error, metres. Success is judged at 4 cm from the goal;
+        the error is measured against the demonstration's object estimate, itself off by one offset of ~1 cm per
+        axis, and a placed object shifts 0.25-1.1 cm in the grasp (SIM-NOTES). Where the object rests on the table
+        the offset's vertical part cannot be matched and is an error floor: with 2 cm ~5% of rows (|N(0, 1 cm)| >
+        2 cm) could never freeze, with 2.5 cm ~1%; 2.5 cm of error plus a typical 1-1.5 cm horizontal offset still
+        lands within 4 cm.
+      task_objective="error": what each task optimizer maximises: minus its row's object error in metres, the
+        quantity ``freeze_m`` judges; or "reward", the row's reward (the paper: pixels). With one fixed camera the
+        pixel reward cannot see an error along the camera's line of sight, so a carried row off in depth can never
+        get under ``freeze_m`` by pixels (on the learn loop's fake world, move: 5/12 trials done with "reward", 9/12
+        with "error", median task rollouts 48 vs 11.5). The grasp phase always uses the reward.
     """
 
     def __init__(
@@ -59,7 +67,8 @@ class SplitExplorer(Explorer):
         task_optimizer: str = "bo",
         task_optimizer_params: dict[str, Any] | None = None,
         task_delta_m: float = 0.3,
-        freeze_m: float = 0.02,
+        freeze_m: float = 0.025,
+        task_objective: str = "error",
     ) -> None:
         if not isinstance(problem, ExplorationProblem):
             got = type(problem).__name__
@@ -74,6 +83,11 @@ class SplitExplorer(Explorer):
         self.task_delta_m = check_real(owner, "task_delta_m", task_delta_m, low=0.0)
         self.freeze_m = check_real(owner, "freeze_m", freeze_m, low=0.0, strict=True)
         self.task_optimizer = task_optimizer
+        if task_objective not in ("error", "reward"):
+            raise SpecError(
+                f"{owner}.task_objective: expected 'error' or 'reward', got {task_objective!r}", key="task_objective"
+            )
+        self.task_objective = task_objective
         self.task_optimizer_params = dict(
             TASK_OPTIMIZER_DEFAULTS.get(task_optimizer, {}) if task_optimizer_params is None else task_optimizer_params
         )
@@ -100,6 +114,10 @@ class SplitExplorer(Explorer):
         """A new optimizer plugin, seeded with the next child of this explorer's optimizer seed."""
         (child,) = self._opt_seq.spawn(1)
         return self._registry.create("optimizers", name, bounds, seed=child, x0=np.asarray(x0), **params)
+
+    def _task_values(self, feedback: Feedback) -> np.ndarray:
+        """(M,) what the task optimizers maximise per row: the reward, or minus the object error in metres."""
+        return feedback.rewards if self.task_objective == "reward" else -np.asarray(feedback.object_error_m)
 
     def _grasp_search(self, r0: float) -> Any:
         raise NotImplementedError
@@ -175,7 +193,7 @@ class SplitExplorer(Explorer):
                 self._grasp_solved(feedback)
         else:
             assert self._task is not None
-            self._task.observe(feedback.rewards[k:], feedback.object_error_m[k:])
+            self._task.observe(self._task_values(feedback)[k:], feedback.object_error_m[k:])
             if self._task.solved:
                 self._finish(feedback.plan)
 
@@ -200,7 +218,7 @@ class SplitExplorer(Explorer):
         rew = np.zeros(task_rows.size)
         err = np.full(task_rows.size, np.inf)
         pos[covered] = plan.positions_m[task_rows[covered]]
-        rew[covered] = feedback.rewards[task_rows[covered]]
+        rew[covered] = self._task_values(feedback)[task_rows[covered]]
         err[covered] = feedback.object_error_m[task_rows[covered]]
         self._task.prefeed(covered, pos, rew, err)
         if self._task.solved:

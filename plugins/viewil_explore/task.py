@@ -1,7 +1,8 @@
 """The task-phase search (paper section 4.3, Algorithm 4): one optimizer per task waypoint, in parallel.
 
 Rewards are per waypoint (the object's distance to the demonstration there), so each task row has its own
-optimizer, told only its own row's reward. A row freezes once its object error is under ``freeze_m``: its optimizer
+optimizer, told only its own row's value (its reward, or minus its object error). A row freezes once its object
+error is under ``freeze_m``: its optimizer
 stops and the point that got there is kept. A frozen row whose error rises again (another row moved the object, or
 the physics varied) thaws and its optimizer resumes. The search is solved when one rollout has every task row under
 ``freeze_m``, so the plan it returns is a real full-plan success, not a stitch of rows from different rollouts.

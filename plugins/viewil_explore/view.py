@@ -20,7 +20,8 @@ __all__ = ["SplitBOExplorer", "ViewExplorer"]
 class ViewExplorer(SplitExplorer):
     """VIEW: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
 
-    delta_m, object_margin_m, task_optimizer, task_optimizer_params, task_delta_m, freeze_m: see ``SplitExplorer``.
+    delta_m, object_margin_m, task_optimizer, task_optimizer_params, task_delta_m, freeze_m, task_objective: see
+    ``SplitExplorer``.
     The others (defaults and why):
       n_regions=100: CVT centroids in B (the reference code's 100 cells): ~5 cm apart in a 25 cm box, so every
         place a cup could be is within a local box's reach of some centroid.
@@ -42,8 +43,9 @@ class ViewExplorer(SplitExplorer):
       local_objective="reward": what the local optimizer maximises, and what a local point must beat its centre in
         to join the visited set: the grasp reward R (the paper), or "variation" |R - R_0|. Near the object a knock
         lowers R and a held grasp carries the object to the prior's (noisy) next waypoint, so R often rewards
-        moving away from the object; "variation" rewards moving the object at all (fewer rollouts on the fake world,
-        see the package's tests), at the cost of departing from the paper.
+        moving away from the object; "variation" rewards moving the object at all. On the tests' fake world (30
+        seeds, 0.1 m prior noise) it cut the median rollouts to the grasp from 25 to 18 (pick) and 20 to 15 (move),
+        at the cost of departing from the paper, so it is not the default.
     """
 
     def __init__(
@@ -68,7 +70,8 @@ class ViewExplorer(SplitExplorer):
         task_optimizer: str = "bo",
         task_optimizer_params: dict[str, Any] | None = None,
         task_delta_m: float = 0.3,
-        freeze_m: float = 0.02,
+        freeze_m: float = 0.025,
+        task_objective: str = "error",
     ) -> None:
         super().__init__(
             problem,
@@ -80,6 +83,7 @@ class ViewExplorer(SplitExplorer):
             task_optimizer_params=task_optimizer_params,
             task_delta_m=task_delta_m,
             freeze_m=freeze_m,
+            task_objective=task_objective,
         )
         owner = "ViewExplorer"
         self.n_regions = check_int(owner, "n_regions", n_regions, low=1)
@@ -144,7 +148,8 @@ class SplitBOExplorer(SplitExplorer):
         task_optimizer: str = "bo",
         task_optimizer_params: dict[str, Any] | None = None,
         task_delta_m: float = 0.3,
-        freeze_m: float = 0.02,
+        freeze_m: float = 0.025,
+        task_objective: str = "error",
     ) -> None:
         super().__init__(
             problem,
@@ -156,6 +161,7 @@ class SplitBOExplorer(SplitExplorer):
             task_optimizer_params=task_optimizer_params,
             task_delta_m=task_delta_m,
             freeze_m=freeze_m,
+            task_objective=task_objective,
         )
         self.grasp_optimizer = grasp_optimizer
         self.grasp_optimizer_params = dict(grasp_optimizer_params or {})

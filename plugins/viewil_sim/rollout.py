@@ -6,6 +6,10 @@ From wherever the hand is (home after a reset), for each waypoint i, clipped int
 - it goes closed -> open at i (a release): straight to it, open for ``open_s``, and after the sample retreat
   straight up ``retreat_height_m`` so the fingers do not drag the cup;
 - otherwise straight to it.
+While the fingers hold the cup, no target takes the hand lower than where it would set the cup down on the table
+(the grasp's hand height minus how far the cup then stood above its resting height): a compliant arm would stop
+there too, and pressing a held cup into the table only squeezes it out of the fingers. So a noisy waypoint below the
+table carries the cup along the table top, and a release there sets it down.
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
 gripper action: hand position, cup position and pixel, holding. After the last one the hand holds still for
 ``settle_s`` and the final cup state is read.
@@ -45,8 +49,12 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
         guard_stops: list[int] = []
         lost = False
         here = arm.ee_position()
+        carry_floor_z = -np.inf
         for i in range(n):
             target = targets[i]
+            if arm.closed and target[2] < carry_floor_z:
+                target = target.copy()
+                target[2] = carry_floor_z
             closes = plan.gripper[i] >= 0.5 and not arm.closed
             opens = plan.gripper[i] < 0.5 and arm.closed
             if closes:
@@ -60,6 +68,7 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
                 arm.set_gripper(closed=True)
                 drv.hold_still(cfg.close_s)
                 here = arm.ee_position()
+                carry_floor_z = float(here[2]) - max(0.0, float(stage.cup_state().position_m[2]) - cfg.cup_rest_z_m)
             else:
                 drv.move(here, target)
                 here = target

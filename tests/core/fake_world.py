@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from view_core.errors import RobotNotConnectedError
 from view_core.interfaces import Demonstrator, Robot
 from view_core.model import (
     Box,
@@ -22,7 +23,6 @@ from view_core.model import (
     TaskSpec,
     Trajectory,
 )
-from view_core.errors import RobotNotConnectedError
 
 TABLE_Z = 0.675  # cup centre resting on the table
 HOME = np.array([0.3, 0.0, 1.1])
@@ -106,14 +106,18 @@ class FakeWorld(Robot, Demonstrator):
         plan = Plan(positions_m=pos, gripper=gripper, index=np.arange(len(t)))
         roll = self._simulate(plan, cup)
         obj = ObjectTrack(
-            tag="cup", times_s=t, positions_m=roll.object_positions_m, pixels=self._camera.project(roll.object_positions_m)
+            tag="cup",
+            times_s=t,
+            positions_m=roll.object_positions_m,
+            pixels=self._camera.project(roll.object_positions_m),
         )
         prior = Prior(hand=Trajectory(times_s=t, positions_m=pos, contact=contact, gripper=gripper), obj=obj)
         # the chained demonstration ends by lifting the placed cup again: judged as a pick
         kind = "pick" if self.chain else task
         spec = TaskSpec(kind=kind, goal_m=goal)
-        return Demonstration(prior=prior, task=spec, scene=scene, keyframes=keys, true_waypoints_m=way,
-                             camera=self._camera)
+        return Demonstration(
+            prior=prior, task=spec, scene=scene, keyframes=keys, true_waypoints_m=way, camera=self._camera
+        )
 
     def _simulate(self, plan: Plan, cup: np.ndarray) -> RolloutResult:
         cup = cup.copy()

@@ -75,7 +75,7 @@ def test_run_status_export_report(spec_path, tmp_path, capsys):
     parquet = tmp_path / "rollouts.parquet"
     assert main(["campaign", "export", "--db", str(db), "--out", str(parquet), "--table", "rollouts"]) == 0
     table = pq.read_table(parquet)
-    assert table.num_rows > 12 and "best_reward" in table.column_names
+    assert table.num_rows > 12 and "score" in table.column_names
 
 
 @pytest.mark.slow

@@ -67,7 +67,7 @@ def table(db):
             (t["key"], t["seed"], t["status"], t["success"], t["rollouts"], t["grasp_rollouts"], t["waypoints_json"])
             for t in store.trials()
         ]
-        rollouts = [(r["key"], r["idx"], r["best_reward"], r["rewards_json"]) for r in store.rollouts()]
+        rollouts = [(r["key"], r["idx"], r["score"], r["rewards_json"]) for r in store.rollouts()]
     return trials, rollouts
 
 

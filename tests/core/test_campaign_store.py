@@ -70,7 +70,7 @@ def test_a_failing_write_leaves_nothing_behind(tmp_path):
     s = spec()
     trial = expand(s)[0]
     rec = record(trial)
-    rec.result["log"][-1]["best_reward"] = "not a number"  # the last rollout row cannot be converted
+    rec.result["log"][-1]["score"] = "not a number"  # the last rollout row cannot be converted
     with ResultStore(tmp_path / "r.db") as store:
         cid = store.ensure_campaign(s, expected={"main": 6})
         with pytest.raises(ValueError):

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from view_core.errors import ShapeError
-from view_core.model import Box, Camera, Plan, Prior, ObjectTrack, Trajectory
+from view_core.model import Box, Camera, ObjectTrack, Plan, Prior, Trajectory
 
 
 def look_at_camera() -> Camera:

@@ -88,11 +88,10 @@ def test_learning_curve_holds_a_finished_trials_best_value():
     assert learning_curve([])[0].size == 0
 
 
-def test_a_rollouts_score_is_its_mean_waypoint_reward():
+def test_a_rollouts_score_is_what_the_learn_loop_recorded():
     from view_core.report.figures import rollout_score
 
-    assert rollout_score({"rewards_json": "[-0.0, -4.0, -8.0]", "best_reward": -0.0}) == -4.0
-    assert rollout_score({"rewards_json": "[]", "best_reward": -2.5}) == -2.5
+    assert rollout_score({"rewards_json": "[-0.0, -4.0, -8.0]", "score": -6.0}) == -6.0
 
 
 def test_summaries_count_errored_trials_as_unsolved():

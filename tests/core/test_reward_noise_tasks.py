@@ -72,7 +72,7 @@ def make_demo():
     keys = np.array([0, 15, 25, n - 1])
     way = np.array([[0.3, 0.0, 1.1], [0.5, 0.1, 0.68], [0.5, 0.1, 0.85], [0.4, -0.1, 0.68]])
     pos = np.stack([np.interp(t, t[keys], way[:, a]) for a in range(3)], axis=1)
-    contact = (np.arange(n) >= 15)
+    contact = np.arange(n) >= 15
     hand = Trajectory(times_s=t, positions_m=pos, contact=contact, gripper=contact.astype(float))
     obj = ObjectTrack(tag="cup", times_s=t, positions_m=np.tile([0.5, 0.1, 0.675], (n, 1)))
     return Demonstration(

@@ -31,11 +31,15 @@ MAX_M = 0.5
 
 @dataclass
 class FakeWorld:
-    """task: "pick" (home, grasp, lift) or "move" (home, grasp, lift, place); cup_m: the hidden cup centre."""
+    """task: "pick" (home, grasp, lift) or "move" (home, grasp, lift, place); cup_m: the hidden cup centre.
+
+    px_per_m: when set, rewards are in "pixels" (minus the error times this scale), else metres.
+    """
 
     task: str
     cup_m: np.ndarray
     goal_m: np.ndarray | None = None
+    px_per_m: float | None = None
 
     def __post_init__(self) -> None:
         self.cup_m = np.asarray(self.cup_m, dtype=np.float64)
@@ -92,7 +96,7 @@ class FakeWorld:
             obj=ObjectTrack(tag="cup", times_s=t, positions_m=self.obj_track_m),
         )
         sub = Subtask(prior=prior, grasp_index=self.grasp_index)
-        return ExplorationProblem(subtask=sub, workspace=WORKSPACE, reward_unit="m")
+        return ExplorationProblem(subtask=sub, workspace=WORKSPACE, reward_unit="m" if self.px_per_m is None else "px")
 
     def feedback(self, plan: Plan) -> Feedback:
         cup, holding = self.simulate(plan.positions_m, plan.gripper)
@@ -105,8 +109,9 @@ class FakeWorld:
             object_final_m=cup[-1],
             object_upright=True,
         )
+        rewards = -err if self.px_per_m is None else -err * self.px_per_m
         return Feedback(
-            plan=plan, rewards=-err, object_error_m=err, holding=holding, object_lost=False, rollout=rollout
+            plan=plan, rewards=rewards, object_error_m=err, holding=holding, object_lost=False, rollout=rollout
         )
 
 

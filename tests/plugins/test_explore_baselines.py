@@ -40,10 +40,14 @@ class Recorder(ScriptedOptimizer):
         super().__init__(bounds, seed=seed, x0=x0, steps=[np.eye(bounds.dim)[0] * 0.01])
 
 
-def test_unified_bo_searches_every_row_after_the_start_at_once():
-    world, problem = setup()
+@pytest.mark.parametrize("objective", ["error", "reward"])
+def test_unified_bo_searches_every_row_after_the_start_at_once(objective):
+    world = FakeWorld(task="move", cup_m=CUP, goal_m=GOAL, px_per_m=450.0)  # rewards != minus errors
+    problem = world.problem(noise_m=0.1, object_noise_m=0.01, rng=np.random.default_rng(0))
     reg = RecordingRegistry({("optimizers", "rec"): Recorder})
-    ex = reg.create("explorers", "unified-bo", problem, registry=reg, seed=0, optimizer="rec", delta_m=0.2)
+    ex = reg.create(
+        "explorers", "unified-bo", problem, registry=reg, seed=0, optimizer="rec", delta_m=0.2, objective=objective
+    )
     assert isinstance(ex, UnifiedBO) and ex.phase == "task"
     (_, _, (bounds,), kwargs, opt) = reg.made("optimizers")[0]
     prior = WORKSPACE.clip(problem.subtask.prior.hand.positions_m)
@@ -57,7 +61,8 @@ def test_unified_bo_searches_every_row_after_the_start_at_once():
     assert np.array_equal(plan.positions_m, prior)  # x0 first: the prior itself
     fb = world.feedback(plan)
     ex.tell(fb)
-    assert opt.told[0][1] == pytest.approx(float(np.sum(fb.rewards[1:])))  # value = sum of the rows' rewards
+    values = fb.rewards if objective == "reward" else -fb.object_error_m
+    assert opt.told[0][1] == pytest.approx(float(np.sum(values[1:])))  # the sum over the rows after the start
     plan2 = ex.ask()
     assert np.allclose(plan2.positions_m[1], prior[1] + [0.01, 0, 0]) and np.array_equal(plan2.positions_m[0], prior[0])
 

@@ -35,8 +35,8 @@ def to_grasp(outs):
 def test_view_solves_the_fake_world_and_beats_random_search_to_the_grasp(task):
     view = [trial(task, s) for s in SEEDS]
     done = [o["asks"] for o in view if o["done"]]
-    assert len(done) >= 8  # measured: pick 10/10, move 9/10
-    assert np.median(done) < 60  # measured: pick 49.5, move 47
+    assert len(done) >= 8  # measured: pick 10/10, move 10/10
+    assert np.median(done) < 60  # measured: pick 49.5, move 42
     # random search over the same box B with the same split and task phase (ours-bo with "random")
     rand = [trial(task, s, "ours-bo", grasp_optimizer="random") for s in SEEDS]
     assert to_grasp(view) < to_grasp(rand)  # measured medians: pick 39 vs 51, move 32 vs 35

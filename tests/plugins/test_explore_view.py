@@ -183,14 +183,34 @@ def test_bad_parameters_are_reported():
 
 def test_split_explorers_share_their_split_defaults():
     base = inspect.signature(SplitExplorer).parameters
+    shared = ("delta_m", "object_margin_m", "task_optimizer", "task_optimizer_params", "task_delta_m", "freeze_m")
     for cls in (ViewExplorer, SplitBOExplorer):
         params = inspect.signature(cls).parameters
-        for name in (
-            "delta_m",
-            "object_margin_m",
-            "task_optimizer",
-            "task_optimizer_params",
-            "task_delta_m",
-            "freeze_m",
-        ):
+        for name in (*shared, "task_objective"):
             assert params[name].default == base[name].default, (cls.__name__, name)
+
+
+@pytest.mark.parametrize("objective", ["error", "reward"])
+def test_task_optimizers_learn_the_chosen_objective(objective):
+    # rewards in "pixels" (450 per metre) so that reward and minus error differ
+    world = FakeWorld(task="move", cup_m=CUP, goal_m=GOAL, px_per_m=450.0)
+    problem = world.problem(noise_m=0.05, object_noise_m=0.01, rng=np.random.default_rng(1))
+    reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
+    ex = view(problem, registry=reg, task_optimizer="probe", task_objective=objective)
+    out = run(ex, world, budget=40)
+    assert out["grasp_at"] is not None
+    task_opts = reg.made("optimizers", "probe")[-2:]  # the two task rows' optimizers are made last
+    assert [np.array_equal(c[3]["x0"], ex._prior[r]) for c, r in zip(task_opts, (2, 3), strict=True)] == [True] * 2
+    checked = 0
+    for row, (*_, opt) in zip((2, 3), task_opts, strict=True):
+        for x, value in opt.told:
+            # the value told for x is that row's reward or minus its error, in a rollout since the grasp held that
+            # visited x there (the grasp-success rollout itself, for the lift row it covered)
+            since = out["plans"][out["grasp_at"] - 1 :]
+            fbs = [world.feedback(p) for p in since if len(p) > row and np.allclose(p.positions_m[row], x)]
+            wants = [fb.rewards[row] if objective == "reward" else -fb.object_error_m[row] for fb in fbs]
+            assert any(value == pytest.approx(w) for w in wants)
+            checked += 1
+    assert checked >= 2
+    with pytest.raises(SpecError, match="task_objective"):
+        view(problem, task_objective="pixels")

@@ -100,8 +100,9 @@ CREATE TABLE IF NOT EXISTS rollouts (
     idx INTEGER NOT NULL,
     subtask INTEGER NOT NULL,
     phase TEXT NOT NULL,
-    best_reward REAL NOT NULL,
+    score REAL NOT NULL,
     rewards_json TEXT NOT NULL,
+    positions_json TEXT NOT NULL,
     holding_grasp INTEGER NOT NULL,
     physics_success INTEGER NOT NULL,
     object_lost INTEGER NOT NULL,
@@ -325,16 +326,18 @@ class ResultStore:
                 cur = db.execute(f"INSERT INTO trials ({names}) VALUES ({marks})", tuple(cols.values()))
                 trial_id = cur.lastrowid
                 db.executemany(
-                    "INSERT INTO rollouts (trial_id, idx, subtask, phase, best_reward, rewards_json, holding_grasp,"
-                    " physics_success, object_lost, sim_steps, wall_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    "INSERT INTO rollouts (trial_id, idx, subtask, phase, score, rewards_json, positions_json,"
+                    " holding_grasp, physics_success, object_lost, sim_steps, wall_s)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     [
                         (
                             trial_id,
                             int(r["index"]),
                             int(r["subtask"]),
                             str(r["phase"]),
-                            float(r["best_reward"]),
+                            float(r["score"]),
                             json.dumps([float(x) for x in r["rewards"]]),
+                            json.dumps(r["positions_m"]),
                             int(bool(r["holding_grasp"])),
                             int(bool(r["physics_success"])),
                             int(bool(r["object_lost"])),
@@ -365,7 +368,7 @@ class ResultStore:
         """Rollout rows joined with their trial's identity (campaign, key, stage, variant, task, cell, seed)."""
         sql = (
             "SELECT c.name AS campaign, t.key, t.stage, t.variant, t.task, t.noise_std_m, t.cell_json, t.seed,"
-            " r.idx, r.subtask, r.phase, r.best_reward, r.rewards_json, r.holding_grasp, r.physics_success,"
+            " r.idx, r.subtask, r.phase, r.score, r.rewards_json, r.positions_json, r.holding_grasp, r.physics_success,"
             " r.object_lost, r.sim_steps, r.wall_s FROM rollouts r JOIN trials t ON t.id = r.trial_id"
             " JOIN campaigns c ON c.id = t.campaign_id WHERE 1 = 1"
         )

@@ -222,13 +222,8 @@ def _change(data: CampaignData, out: Path) -> list[Path]:
 
 
 def rollout_score(row: dict[str, Any]) -> float:
-    """A rollout's reward for learning curves: the mean of its per-waypoint rewards.
-
-    Not ``best_reward`` (the maximum over waypoints): the start waypoint, where the object has not moved yet,
-    scores ~0 in every rollout, so its maximum never changes.
-    """
-    rewards = json.loads(row["rewards_json"]) if row.get("rewards_json") else []
-    return float(np.mean(rewards)) if rewards else float(row["best_reward"])
+    """A rollout's reward for learning curves: its score (the mean reward over the waypoints after the start)."""
+    return float(row["score"])
 
 
 def _learning(data: CampaignData, out: Path) -> list[Path] | None:
