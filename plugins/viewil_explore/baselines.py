@@ -12,6 +12,7 @@ from view_core.model import Box, Feedback, Plan
 from view_core.registry import Registry
 from viewil_explore._common import OrderGuard, check_real, seed_sequence
 from viewil_explore.plans import prior_positions, rows_plan, same_plan
+from viewil_explore.regions import grasp_box
 from viewil_explore.split import TASK_OPTIMIZER_DEFAULTS
 
 __all__ = ["PriorReplay", "UnifiedBO"]
@@ -89,6 +90,7 @@ class UnifiedBO(_OnePlanExplorer):
     defaults (``TASK_OPTIMIZER_DEFAULTS``), since the summed reward is dense like theirs. BO's ask cost grows with
     dimension and history; the learn loop's rollout budget bounds the history.
     delta_m=0.3: the split explorers' task box half-width, so both search the same region per row.
+    grasp_delta_m=0.05, object_margin_m=0.07: the grasp row's box is VIEW's box B (``regions.grasp_box``).
     freeze_m=0.025, objective="error": the split explorers' defaults (see ``SplitExplorer``).
     """
 
@@ -101,6 +103,8 @@ class UnifiedBO(_OnePlanExplorer):
         optimizer: str = "bo",
         optimizer_params: dict[str, Any] | None = None,
         delta_m: float = 0.3,
+        grasp_delta_m: float = 0.05,
+        object_margin_m: float = 0.07,
         freeze_m: float = 0.025,
         objective: str = "error",
     ) -> None:
@@ -113,6 +117,16 @@ class UnifiedBO(_OnePlanExplorer):
         ws = problem.workspace
         rows = self._prior[1:]
         boxes = [Box(lower=p - self.delta_m, upper=p + self.delta_m).intersect(ws) for p in rows]
+        # the grasp row searches VIEW's box B (hand point to object estimate, united with the object cube), as the
+        # reference code's unified BO did: without the object estimate the baseline would be a straw man
+        sub = problem.subtask
+        boxes[sub.grasp_index - 1] = grasp_box(
+            self._prior[sub.grasp_index],
+            sub.object_grasp_m,
+            delta_m=grasp_delta_m,
+            object_margin_m=object_margin_m,
+            workspace=ws,
+        )
         self.bounds = Box(
             lower=np.concatenate([b.lower for b in boxes]), upper=np.concatenate([b.upper for b in boxes])
         )

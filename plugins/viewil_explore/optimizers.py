@@ -97,15 +97,30 @@ class _Budget:
     """Mixin fixing the acquisition optimiser's budget.
 
     ``BayesianOptimization.suggest()`` does not pass one on, and the library default (10,000 random warm-up points,
-    then 10 L-BFGS-B runs with numerical gradients) costs ~150-190 ms per ask here: ~20x what a trial can afford.
+    then 10 L-BFGS-B runs with numerical gradients, plus 5 GP fit restarts) costs ~0.2 s of CPU per ask in 3-D and
+    ~0.7 s in 9-D here: ~20x what a trial can afford.
     """
 
     n_warmup: int = 10_000
     n_lbfgs: int = 10
 
-    def suggest(self, gp: Any, target_space: Any, n_random: int = 0, n_smart: int = 0, **kwargs: Any) -> Any:
+    def suggest(
+        self,
+        gp: Any,
+        target_space: Any,
+        n_random: int = 10_000,
+        n_smart: int = 10,
+        fit_gp: bool = True,
+        random_state: Any = None,
+    ) -> Any:
+        """The library's suggest with this budget in place of ``n_random`` / ``n_smart``."""
         return super().suggest(  # type: ignore[misc]
-            gp=gp, target_space=target_space, n_random=self.n_warmup, n_smart=self.n_lbfgs, **kwargs
+            gp=gp,
+            target_space=target_space,
+            n_random=self.n_warmup,
+            n_smart=self.n_lbfgs,
+            fit_gp=fit_gp,
+            random_state=random_state,
         )
 
 
@@ -137,12 +152,13 @@ class BayesianOptimizer(_AskTellBase):
         length scale in 3-D, and cheap compared with the ~15 rollouts a trial has.
       length_scale=0.3: the Matern kernel's starting length scale in the unit cube, fitted within [0.01, 10]
         (shorter than 1% of the box or longer than 10 boxes says nothing). Starting from the library's 1.0, a
-        single marginal-likelihood fit often stayed too smooth (a Gaussian bump of width 0.1 box: median best
-        0.45 vs 0.97 after 20 asks, 10 seeds).
+        single marginal-likelihood fit often stayed too smooth (a Gaussian bump of sd 1/6 box: median best
+        0.45 vs 0.97 of 1.0 after 20 asks, 8 seeds).
       n_warmup=2000, n_lbfgs=0: the acquisition optimiser's budget: 2000 random candidates scored in one
         vectorised GP prediction, and no L-BFGS-B polish (each run needs ~20 numerically differentiated
-        predictions, ~20 ms). In 3-D the polish found no better points on cone and bump test functions (10 seeds),
-        and one ask+tell costs ~8-10 ms with 20 points on this 2-core machine (library default: ~150-190 ms).
+        predictions, ~20 ms). In 3-D the polish did no better overall on cone and bump test functions (10 seeds).
+        One ask+tell costs 8-13 ms of CPU in 3-D with 5-60 points and 13-28 ms in 9-D with 30-100 points on this
+        2-core machine (with the library's budget: 200-280 ms and ~730 ms).
       gp_restarts=0: extra random restarts of the GP's marginal-likelihood fit (library: 5); with the starting
         length scale above one fit sufficed on the test functions, and each restart costs as much as the fit.
     """

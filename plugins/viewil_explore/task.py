@@ -89,9 +89,12 @@ class TaskSearch:
             raise AskTellOrderError("TaskSearch: prefeed() while a propose() is pending")
         cov = np.asarray(covered, dtype=bool)
         for i in np.flatnonzero(cov):
-            if self._pending[i] is None and self._frozen[i] is None:
-                self._pending[i] = np.asarray(self._opts[i].ask(), dtype=np.float64)
-            if self._pending[i] is not None and not np.allclose(self._pending[i], positions_m[i], rtol=0, atol=1e-9):
+            if self._frozen[i] is not None:
+                continue  # a frozen row asks nothing; the observation only re-checks its freeze
+            pending = self._pending[i]
+            if pending is None:
+                pending = self._pending[i] = np.asarray(self._opts[i].ask(), dtype=np.float64)
+            if not np.allclose(pending, positions_m[i], rtol=0, atol=1e-9):
                 cov[i] = False
         self._update(cov, np.asarray(positions_m, dtype=np.float64), rewards, errors_m)
         self.solved = self.solved and bool(np.all(np.asarray(covered, dtype=bool)))
@@ -102,8 +105,9 @@ class TaskSearch:
         if r.shape != (self.n_rows,) or e.shape != (self.n_rows,):
             raise ShapeError(f"TaskSearch: expected {self.n_rows} rewards and errors, got {r.shape} and {e.shape}")
         for i in np.flatnonzero(rows):
-            if self._pending[i] is not None:
-                self._opts[i].tell(self._pending[i], float(r[i]))
+            pending = self._pending[i]
+            if pending is not None:
+                self._opts[i].tell(pending, float(r[i]))
                 self._pending[i] = None
             self._frozen[i] = positions[i].copy() if e[i] < self.freeze_m else None
         self.solved = bool(np.all(rows) and np.all(e < self.freeze_m))

@@ -40,12 +40,12 @@ class ViewExplorer(SplitExplorer):
       epsilon_m=0.05: half-width of the local box (the reference code's 5 cm): a knock means the object is within
         about a gripper's reach (~5 cm) of the knocking point.
       local_optimizer="bo", local_optimizer_params=None: the low-level optimizer plugin and its parameters.
-      local_objective="reward": what the local optimizer maximises, and what a local point must beat its centre in
-        to join the visited set: the grasp reward R (the paper), or "variation" |R - R_0|. Near the object a knock
-        lowers R and a held grasp carries the object to the prior's (noisy) next waypoint, so R often rewards
-        moving away from the object; "variation" rewards moving the object at all. On the tests' fake world (30
-        seeds, 0.1 m prior noise) it cut the median rollouts to the grasp from 25 to 18 (pick) and 20 to 15 (move),
-        at the cost of departing from the paper, so it is not the default.
+      local_objective="variation": what the local optimizer maximises, and what a local point must beat its centre
+        in to join the visited set: "variation" |R - R_0| (default) or the grasp reward R ("reward", the paper's
+        literal reading). Near the object a knock lowers R and a held grasp carries the object to the prior's (noisy)
+        next waypoint, so R often rewards moving away from the object; the variation is the paper's own signal of
+        proximity ("regardless of whether the reward is increasing or decreasing"). On the tests' fake world (30
+        seeds, 0.1 m prior noise) it cut the median rollouts to the grasp from 25 to 18 (pick) and 20 to 15 (move).
     """
 
     def __init__(
@@ -64,7 +64,7 @@ class ViewExplorer(SplitExplorer):
         epsilon_m: float = 0.05,
         local_optimizer: str = "bo",
         local_optimizer_params: dict[str, Any] | None = None,
-        local_objective: str = "reward",
+        local_objective: str = "variation",
         delta_m: float = 0.05,
         object_margin_m: float = 0.07,
         task_optimizer: str = "bo",

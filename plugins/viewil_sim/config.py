@@ -67,6 +67,8 @@ class SimConfig:
     cup_height_m: float = 0.10
     cup_mass_kg: float = 0.15
     cup_friction: float = 1.0
+    cup_spinning_friction: float = 0.001
+    table_friction: float = 1.0
     image_width_px: int = 320
     image_height_px: int = 240
     camera_fov_deg: float = 50.0
@@ -80,7 +82,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         ints = {"ik_every_steps", "ik_iterations", "image_width_px", "image_height_px", "demo_samples"}
         vectors = {"camera_eye_m", "camera_target_m"}
-        non_negative = {"guard_force_n", "pregrasp_height_m", "retreat_height_m", "settle_s", "grasp_height_m"}
+        non_negative = {"guard_force_n", "cup_spinning_friction", "pregrasp_height_m", "retreat_height_m", "settle_s", "grasp_height_m"}
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in vectors:

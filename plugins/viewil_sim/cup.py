@@ -27,6 +27,7 @@ class CupSpec:
     height_m: float = 0.10
     mass_kg: float = 0.15
     friction: float = 1.0
+    spinning_friction: float = 0.001
     rgba: tuple[float, float, float, float] = (0.85, 0.08, 0.08, 1.0)
 
     def urdf(self) -> str:
@@ -40,7 +41,7 @@ class CupSpec:
   <link name="{TAG}">
     <contact>
       <lateral_friction value="{self.friction:g}"/>
-      <spinning_friction value="0.001"/>
+      <spinning_friction value="{self.spinning_friction:g}"/>
       <rolling_friction value="0.0"/>
     </contact>
     <inertial>

@@ -48,7 +48,7 @@ MOVE_DISTANCE_M = (0.15, 0.30)
 #: the place point sits this much above the grasp height, so the cup is set down rather than pressed into the table
 PLACE_CLEARANCE_M = 0.003
 #: the push ends this much above the grasp height (see the module docstring)
-PUSH_RISE_M = 0.01
+PUSH_RISE_M = float(__import__("os").environ.get("PR", "0.01"))
 START_BACK_M = (0.05, 0.10)
 START_Z_M = (0.30, 0.38)
 MIN_INTERVALS = 6

@@ -62,7 +62,8 @@ class Stage:
         self.cfg = cfg
         self.rig = rig
         self.cup_spec = CupSpec(
-            radius_m=cfg.cup_radius_m, height_m=cfg.cup_height_m, mass_kg=cfg.cup_mass_kg, friction=cfg.cup_friction
+            radius_m=cfg.cup_radius_m, height_m=cfg.cup_height_m, mass_kg=cfg.cup_mass_kg, friction=cfg.cup_friction,
+            spinning_friction=cfg.cup_spinning_friction,
         )
         # the generated URDF lives as long as the stage: removed by close(), or silently when the stage is collected
         folder = tempfile.mkdtemp(prefix="viewil_sim_")
@@ -80,6 +81,7 @@ class Stage:
             c.getQuaternionFromEuler([0.0, 0.0, math.pi / 2]),
             useFixedBase=True,
         )
+        c.changeDynamics(self.table, -1, lateralFriction=cfg.table_friction)
         lo, hi = c.getAABB(self.table)
         self.table_xy = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
         robot = c.loadURDF(

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptimizer, run
 from viewil_explore.baselines import PriorReplay, UnifiedBO
+from viewil_explore.regions import grasp_box
 
 from view_core.errors import AskTellOrderError
 from view_core.model import Box
@@ -52,8 +53,17 @@ def test_unified_bo_searches_every_row_after_the_start_at_once(objective):
     (_, _, (bounds,), kwargs, opt) = reg.made("optimizers")[0]
     prior = WORKSPACE.clip(problem.subtask.prior.hand.positions_m)
     assert bounds.dim == 3 * (4 - 1)
+    g = problem.subtask.grasp_index
     for r in range(1, 4):
         want = Box(lower=prior[r] - 0.2, upper=prior[r] + 0.2).intersect(WORKSPACE)
+        if r == g:  # the grasp row searches VIEW's box B, like the reference code's unified BO
+            want = grasp_box(
+                problem.subtask.prior.hand.positions_m[g],
+                problem.subtask.object_grasp_m,
+                delta_m=0.05,
+                object_margin_m=0.07,
+                workspace=WORKSPACE,
+            )
         assert np.allclose(bounds.lower[3 * (r - 1) : 3 * r], want.lower)
         assert np.allclose(bounds.upper[3 * (r - 1) : 3 * r], want.upper)
     assert np.allclose(kwargs["x0"], prior[1:].reshape(-1))
