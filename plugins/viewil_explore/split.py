@@ -3,8 +3,9 @@
 Rollout 1 replays the whole prior: it is the first try of the grasp (the prior's grasp point, reward R_0 at row
 g+1). Until the robot holds the object at row g+1, plans are the grasp rows 0..g+1 with row g replaced by the grasp
 search's candidate. Once it holds, row g is fixed at that grasp (omega*_grasp) and the task rows g+1..n-1 are searched
-by one optimizer each (``TaskSearch``) in full plans. Losing the object later in the task phase (a task optimizer
-moved row g+1 too fast) is only a low reward: the grasp phase is never restarted.
+by one optimizer each (``TaskSearch``) in full plans. Losing the object once in the task phase is only a low
+reward; a grasp that loses it ``regrasp_after`` rollouts in a row (a rim pinch that held for one motion but not for
+the task's) was not a grasp after all, and the grasp search resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -54,6 +55,10 @@ class SplitExplorer(Explorer):
         pixel reward cannot see an error along the camera's line of sight, so a carried row off in depth can never
         get under ``freeze_m`` by pixels (on the learn loop's fake world, move: 5/12 trials done with "reward", 9/12
         with "error", median task rollouts 48 vs 11.5). The grasp phase always uses the reward.
+      regrasp_after=3: consecutive task rollouts without the object held at row g+1 after which the grasp is
+        rejected and the grasp search resumes (0 never resumes it). One drop can come from a task optimizer's wild
+        ask; three in a row mean the grasp itself is marginal (seen in the simulated world: a rim pinch that held
+        for the prior's lift and for nothing else, which otherwise spent the rest of the budget in the task phase).
     """
 
     def __init__(
@@ -69,6 +74,7 @@ class SplitExplorer(Explorer):
         task_delta_m: float = 0.3,
         freeze_m: float = 0.025,
         task_objective: str = "error",
+        regrasp_after: int = 3,
     ) -> None:
         if not isinstance(problem, ExplorationProblem):
             got = type(problem).__name__
@@ -88,6 +94,11 @@ class SplitExplorer(Explorer):
                 f"{owner}.task_objective: expected 'error' or 'reward', got {task_objective!r}", key="task_objective"
             )
         self.task_objective = task_objective
+        if isinstance(regrasp_after, bool) or not isinstance(regrasp_after, int) or regrasp_after < 0:
+            raise SpecError(f"{owner}.regrasp_after: expected an int >= 0, got {regrasp_after!r}", key="regrasp_after")
+        self.regrasp_after = regrasp_after
+        self._drops = 0
+        self._r0: float | None = None
         self.task_optimizer_params = dict(
             TASK_OPTIMIZER_DEFAULTS.get(task_optimizer, {}) if task_optimizer_params is None else task_optimizer_params
         )
@@ -108,6 +119,7 @@ class SplitExplorer(Explorer):
         self._grasp_point: np.ndarray | None = None
         self._solution: Plan | None = None
         self.rollouts = 0
+        self.regrasps = 0
 
     # helpers ----------------------------------------------------------------------------------------------------
     def _optimizer(self, name: str, params: dict[str, Any], bounds: Box, x0: np.ndarray) -> Optimizer:
@@ -182,6 +194,7 @@ class SplitExplorer(Explorer):
         reward = float(feedback.rewards[k])
         held = bool(feedback.holding[k]) and not feedback.object_lost
         if self._state == "prior":
+            self._r0 = reward
             if held:
                 self._grasp_solved(feedback)
             else:
@@ -194,8 +207,11 @@ class SplitExplorer(Explorer):
         else:
             assert self._task is not None
             self._task.observe(self._task_values(feedback)[k:], feedback.object_error_m[k:])
+            self._drops = 0 if held else self._drops + 1
             if self._task.solved:
                 self._finish(feedback.plan)
+            elif self.regrasp_after and self._drops >= self.regrasp_after:
+                self._regrasp()
 
     def _grasp_solved(self, feedback: Feedback) -> None:
         """Fix omega*_grasp, start the task search and learn from what this rollout already showed of the task."""
@@ -225,6 +241,17 @@ class SplitExplorer(Explorer):
             self._finish(plan)
         else:
             self._state = "task"
+
+    def _regrasp(self) -> None:
+        """Reject the grasp and resume the grasp search (created now if the prior's own grasp had held)."""
+        if self._search is None:
+            assert self._r0 is not None
+            self._search = self._grasp_search(self._r0)
+        self._grasp_point = None
+        self._task = None
+        self._drops = 0
+        self.regrasps += 1
+        self._state = "grasp"
 
     def _finish(self, plan: Plan) -> None:
         self._solution = plan

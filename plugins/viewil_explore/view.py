@@ -20,8 +20,8 @@ __all__ = ["SplitBOExplorer", "ViewExplorer"]
 class ViewExplorer(SplitExplorer):
     """VIEW: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
 
-    delta_m, object_margin_m, task_optimizer, task_optimizer_params, task_delta_m, freeze_m, task_objective: see
-    ``SplitExplorer``.
+    delta_m, object_margin_m, task_optimizer, task_optimizer_params, task_delta_m, freeze_m, task_objective,
+    regrasp_after: see ``SplitExplorer``.
     The others (defaults and why):
       n_regions=100: CVT centroids in B (the reference code's 100 cells): ~5 cm apart in a 25 cm box, so every
         place a cup could be is within a local box's reach of some centroid.
@@ -71,6 +71,7 @@ class ViewExplorer(SplitExplorer):
         task_optimizer_params: dict[str, Any] | None = None,
         task_delta_m: float = 0.3,
         freeze_m: float = 0.025,
+        regrasp_after: int = 3,
         task_objective: str = "error",
     ) -> None:
         super().__init__(
@@ -83,6 +84,7 @@ class ViewExplorer(SplitExplorer):
             task_optimizer_params=task_optimizer_params,
             task_delta_m=task_delta_m,
             freeze_m=freeze_m,
+            regrasp_after=regrasp_after,
             task_objective=task_objective,
         )
         owner = "ViewExplorer"
@@ -149,6 +151,7 @@ class SplitBOExplorer(SplitExplorer):
         task_optimizer_params: dict[str, Any] | None = None,
         task_delta_m: float = 0.3,
         freeze_m: float = 0.025,
+        regrasp_after: int = 3,
         task_objective: str = "error",
     ) -> None:
         super().__init__(
@@ -161,6 +164,7 @@ class SplitBOExplorer(SplitExplorer):
             task_optimizer_params=task_optimizer_params,
             task_delta_m=task_delta_m,
             freeze_m=freeze_m,
+            regrasp_after=regrasp_after,
             task_objective=task_objective,
         )
         self.grasp_optimizer = grasp_optimizer

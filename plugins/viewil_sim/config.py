@@ -30,23 +30,34 @@ class SimConfig:
         pybullet's default 0.1 lags ~13 mm).
       max_segment_s: cap on one segment's duration; a farther waypoint is then reached faster than speed_mps.
     Grasping:
-      finger_force_n: grip force per finger (>= 40 N holds the 0.15 kg cup; 10 N slips; 100 N tilts it).
+      finger_force_n: grip force per finger (>= 40 N holds the 0.15 kg cup; 10 N slips; 100 N tilts it; 60 N
+        widens the grasp region by 1 grid point of 195, so 40 stays).
       finger_speed_mps: finger closing/opening speed (the Panda's 0.2 m/s).
       guard_force_n: a grasp's descent stops once the robot-cup contact normal force exceeds this (a finger or
-        the palm on the rim), which keeps cups from being knocked over or flung.
+        the palm on the rim), which keeps cups from being knocked over or flung (15 N: the same grasp region).
       pregrasp_height_m: a grasp is approached vertically from this far above it. retreat_height_m: after a release
         the hand rises this far, so the fingers do not drag the object. close_s / open_s: time given to the fingers.
       settle_s: the hand holds still this long after the last waypoint before the final state is read.
       hold_force_n: least normal force on *each* finger for a two-finger pinch to count as holding.
-    Cup (a cylinder, since pybullet_data's mug does not fit the 8 cm gripper):
-      cup_radius_m, cup_height_m, cup_mass_kg, cup_friction (lateral friction, 1.0 calibrated).
+    Cup (a cylinder, since pybullet_data's mug does not fit the 8 cm gripper) and table:
+      cup_radius_m: 0.025, a 5 cm espresso/tea cup. A grasp succeeds only while neither open finger lands on the rim,
+        i.e. the cup's half-width at the fingers stays inside the 4 cm half-opening. Grid sweep (dx +-4, dy +-3 in
+        0.5 cm steps, dz +-3 cm from the cup's centre): r = 3 cm lifts 39/195, only |dy| <= 1 cm; r = 2.5 cm lifts
+        57/195, |dy| <= 1 cm across the axis (dx = 0) and <= 1.5 cm at dx = +-2 cm; every dz of the sweep works.
+      cup_height_m, cup_mass_kg, cup_friction (lateral friction, 1.0 calibrated; pybullet multiplies the two bodies'
+        coefficients, so this is also the finger-pad friction).
+      table_friction: 0.4, a smooth (laminate, varnished wood) table top under a ceramic cup. At pybullet's default
+        1.0 a held cup dragged over the table pivots about the two finger contacts and tips: push demo plans run with
+        small grasp/end offsets succeeded 44/72 at 1.0, 54/72 at 0.5, 61-66/72 at 0.4 (with r = 2.5 cm). It does not
+        change grasping (same 57/195 sweep) and the cup still stands where it is set down.
     Camera (fixed RGB-D, looking at the table workspace from the far side of the table):
       image_width_px, image_height_px, camera_fov_deg (vertical), camera_eye_m, camera_target_m (base frame);
       render_hz: frame rate of ``execute(render=True)``.
     Demonstrations:
       demo_hz: recording rate (20 Hz as in the paper; must divide the 240 Hz physics rate);
       demo_samples: samples per demonstration (40 at 20 Hz: ~2 s);
-      grasp_height_m: the scripted grasp point's height above the cup's centre (the palm clears the rim).
+      grasp_height_m: the scripted grasp point's height above the cup's centre (0.02: the palm clears the rim; a
+        pinch higher up tips a pushed cup more often, one at 0 to 0.01 lets it slip and trail the hand 4-11 cm).
     """
 
     speed_mps: float = 0.4
@@ -63,12 +74,11 @@ class SimConfig:
     open_s: float = 0.25
     settle_s: float = 0.25
     hold_force_n: float = 1.0
-    cup_radius_m: float = 0.03
+    cup_radius_m: float = 0.025
     cup_height_m: float = 0.10
     cup_mass_kg: float = 0.15
     cup_friction: float = 1.0
-    cup_spinning_friction: float = 0.001
-    table_friction: float = 1.0
+    table_friction: float = 0.4
     image_width_px: int = 320
     image_height_px: int = 240
     camera_fov_deg: float = 50.0
@@ -82,7 +92,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         ints = {"ik_every_steps", "ik_iterations", "image_width_px", "image_height_px", "demo_samples"}
         vectors = {"camera_eye_m", "camera_target_m"}
-        non_negative = {"guard_force_n", "cup_spinning_friction", "pregrasp_height_m", "retreat_height_m", "settle_s", "grasp_height_m"}
+        non_negative = {"guard_force_n", "pregrasp_height_m", "retreat_height_m", "settle_s", "grasp_height_m"}
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in vectors:

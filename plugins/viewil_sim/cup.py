@@ -1,8 +1,9 @@
 """The manipulated object: a red solid cylinder ("cup"), generated as URDF from its dimensions.
 
-pybullet_data's mug is 8.8 cm wide and does not fit the Panda's 8 cm opening; a 3 cm x 10 cm cylinder of 0.15 kg
-with lateral friction 1.0 is graspable (SIM-NOTES). Its base position is its centre (inertial origin = mesh
-origin), so it rests at z = height / 2 on the table top (z = 0).
+pybullet_data's mug is 8.8 cm wide and does not fit the Panda's 8 cm opening; a cylinder 10 cm tall of 0.15 kg
+with lateral friction 1.0 is graspable (SIM-NOTES, calibrated at r = 3 cm). The default r = 2.5 cm is a 5 cm
+espresso cup with room for the fingers (``SimConfig.cup_radius_m`` gives the numbers). Its base position is its
+centre (inertial origin = mesh origin), so it rests at z = height / 2 on the table top (z = 0).
 """
 
 from __future__ import annotations
@@ -23,11 +24,10 @@ TAG = "cup"
 class CupSpec:
     """radius_m, height_m: cylinder size; mass_kg; friction: lateral friction; rgba: colour, (4,) in [0, 1]."""
 
-    radius_m: float = 0.03
+    radius_m: float = 0.025
     height_m: float = 0.10
     mass_kg: float = 0.15
     friction: float = 1.0
-    spinning_friction: float = 0.001
     rgba: tuple[float, float, float, float] = (0.85, 0.08, 0.08, 1.0)
 
     def urdf(self) -> str:
@@ -41,7 +41,7 @@ class CupSpec:
   <link name="{TAG}">
     <contact>
       <lateral_friction value="{self.friction:g}"/>
-      <spinning_friction value="{self.spinning_friction:g}"/>
+      <spinning_friction value="0.001"/>
       <rolling_friction value="0.0"/>
     </contact>
     <inertial>

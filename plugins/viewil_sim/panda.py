@@ -107,9 +107,11 @@ class PandaArm:
         states = self.client.getJointStates(self.body, ARM_JOINTS)
         self.command([s[0] for s in states])
 
-    def set_gripper(self, *, closed: bool) -> None:
-        """Command both fingers closed (squeezing with the grip force) or open."""
-        target = 0.0 if closed else FINGER_OPEN_M
+    def set_gripper(self, *, closed: bool, opening_m: float = FINGER_OPEN_M) -> None:
+        """Command both fingers closed (squeezing with the grip force) or open, each ``opening_m`` from the centre
+        (fully open by default; a scripted demonstrator pre-shapes the hand to the object's width).
+        """
+        target = 0.0 if closed else min(opening_m, FINGER_OPEN_M)
         for j in FINGER_JOINTS:
             self.client.setJointMotorControl2(
                 self.body,

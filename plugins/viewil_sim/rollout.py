@@ -11,8 +11,9 @@ While the fingers hold the cup, no target takes the hand lower than where it wou
 there too, and pressing a held cup into the table only squeezes it out of the fingers. So a noisy waypoint below the
 table carries the cup along the table top, and a release there sets it down.
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
-gripper action: hand position, cup position and pixel, holding. After the last one the hand holds still for
-``settle_s`` and the final cup state is read.
+gripper action (for a release, after the retreat: a cup that tips once the fingers leave it must show in the
+sample, or an explorer would accept a placement that then falls over): hand position, cup position and pixel,
+holding. After the last one the hand holds still for ``settle_s`` and the final cup state is read.
 """
 
 from __future__ import annotations
@@ -75,16 +76,16 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
                 if opens:
                     arm.set_gripper(closed=False)
                     drv.hold(target, cfg.open_s)
-            state = stage.cup_state()
-            ee[i] = arm.ee_position()
-            obj[i] = state.position_m
-            holding[i] = stage.holding(state)
-            lost = lost or stage.lost(state.position_m)
             if opens and cfg.retreat_height_m > 0:
                 up = here.copy()
                 up[2] = max(min(here[2] + cfg.retreat_height_m, top_z), here[2])
                 drv.move(here, up)
                 here = up
+            state = stage.cup_state()
+            ee[i] = arm.ee_position()
+            obj[i] = state.position_m
+            holding[i] = stage.holding(state)
+            lost = lost or stage.lost(state.position_m)
         drv.hold(here, cfg.settle_s)
         final = stage.cup_state()
         lost = lost or stage.lost(final.position_m)

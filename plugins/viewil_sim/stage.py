@@ -62,8 +62,7 @@ class Stage:
         self.cfg = cfg
         self.rig = rig
         self.cup_spec = CupSpec(
-            radius_m=cfg.cup_radius_m, height_m=cfg.cup_height_m, mass_kg=cfg.cup_mass_kg, friction=cfg.cup_friction,
-            spinning_friction=cfg.cup_spinning_friction,
+            radius_m=cfg.cup_radius_m, height_m=cfg.cup_height_m, mass_kg=cfg.cup_mass_kg, friction=cfg.cup_friction
         )
         # the generated URDF lives as long as the stage: removed by close(), or silently when the stage is collected
         folder = tempfile.mkdtemp(prefix="viewil_sim_")

@@ -9,7 +9,7 @@ from viewil_explore.split import SplitExplorer
 from viewil_explore.view import SplitBOExplorer, ViewExplorer
 
 from view_core.errors import AskTellOrderError, PluginInterfaceError, SpecError
-from view_core.model import Plan
+from view_core.model import Feedback, Plan
 from view_core.registry import Registry
 
 CUP = np.array([0.45, 0.05, 0.675])
@@ -214,3 +214,35 @@ def test_task_optimizers_learn_the_chosen_objective(objective):
     assert checked >= 2
     with pytest.raises(SpecError, match="task_objective"):
         view(problem, task_objective="pixels")
+
+
+def test_a_grasp_that_keeps_dropping_the_object_is_rejected():
+    # a scripted sequence of feedback: the prior's grasp holds once, then the task rollouts never hold at row g+1
+    world = FakeWorld(task="pick", cup_m=CUP, goal_m=CUP + [0, 0, 0.15])
+    problem = world.problem(noise_m=0.0, object_noise_m=0.0, rng=np.random.default_rng(0))
+    ex = ViewExplorer(problem, registry=Registry(), seed=0, regrasp_after=2, freeze_m=1e-6)
+    g = problem.subtask.grasp_index
+
+    def feedback(plan, held):
+        fb = world.feedback(plan)
+        holding = np.zeros(len(plan), bool)
+        holding[g + 1 :] = held
+        return Feedback(
+            plan=fb.plan,
+            rewards=fb.rewards,
+            object_error_m=fb.object_error_m + 0.1,
+            holding=holding,
+            object_lost=False,
+            rollout=fb.rollout,
+        )
+
+    ex.tell(feedback(ex.ask(), True))  # the prior replay holds: grasp solved, task phase starts
+    assert ex.phase == "task" and ex.grasp_point is not None
+    ex.tell(feedback(ex.ask(), False))
+    assert ex.phase == "task"  # one drop is only a low reward
+    ex.tell(feedback(ex.ask(), False))
+    assert ex.phase == "grasp" and ex.grasp_point is None and ex.regrasps == 1
+    plan = ex.ask()
+    assert len(plan) == g + 2  # grasp-phase plans again: rows 0..g+1
+    with pytest.raises(SpecError, match="regrasp_after"):
+        ViewExplorer(problem, registry=Registry(), seed=0, regrasp_after=-1)

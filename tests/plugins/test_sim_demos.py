@@ -128,6 +128,24 @@ def test_executing_the_demo_waypoints_as_a_plan_succeeds(world, demos, task):
     assert not res.holding[0] and not res.object_lost
 
 
+@pytest.mark.parametrize(
+    ("grasp_offset_m", "end_dz_m"),
+    [((0.0, 0.0, 0.0), -0.01), ((0.0, 0.0, 0.0), 0.01), ((0.01, 0.0, 0.0), 0.0), ((0.0, 0.008, 0.0), 0.0)],
+)
+def test_a_push_plan_with_small_offsets_still_slides_the_cup_upright(world, demos, grasp_offset_m, end_dz_m):
+    # the smooth table (table_friction 0.4) lets the held cup slide instead of pivoting about the pinch
+    demo, _ = demos["push"]
+    plan = plan_of(demo)
+    positions = plan.positions_m.copy()
+    positions[1] += grasp_offset_m
+    positions[-1, 2] += end_dz_m
+    world.reset(scene=demo.scene)
+    res = world.execute(Plan(positions_m=positions, gripper=plan.gripper, index=plan.index))
+    assert res.object_upright
+    ok, why = judge(demo.task, res)
+    assert ok, why
+
+
 def test_demonstrations_are_deterministic(world, demos):
     again, _ = record(world, "move", seed=11)
     first, _ = demos["move"]

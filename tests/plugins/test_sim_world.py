@@ -201,6 +201,25 @@ def test_a_pick_plan_lifts_and_holds_the_cup(world):
     assert np.allclose(res.object_pixels, world.camera.project(res.object_positions_m))
 
 
+@pytest.mark.parametrize("dy", [-0.01, -0.005, 0.005, 0.01])
+def test_a_grasp_off_the_axis_within_the_tolerance_lifts_the_cup(world, dy):
+    # r = 2.5 cm in the 8 cm opening: across the axis the open fingers clear the rim up to |dy| ~1 cm (sweep in
+    # SimConfig's docstring); at 2 cm a finger lands on the rim (the guard test below)
+    res = run(world, pick_plan(dy=dy))
+    assert res.holding.tolist() == [False, True, True] and res.info["guard_stops"] == []
+    assert res.object_positions_m[2, 2] - res.object_start_m[2] > 0.12 and res.object_upright
+
+
+def test_the_table_top_is_smooth_and_the_cup_a_5_cm_espresso_cup(world):
+    world.reset(scene=Scene(object_position_m=CUP))
+    stage = world._stage
+    assert stage.client.getDynamicsInfo(stage.table, -1)[1] == pytest.approx(0.4)
+    lo, hi = stage.client.getAABB(stage.cup)
+    assert 0.05 <= hi[0] - lo[0] <= 0.055  # 5 cm plus pybullet's collision margin
+    with pytest.raises(SpecError, match="table_friction"):
+        PandaWorld(table_friction=0.0)
+
+
 def test_a_grasp_far_from_the_cup_does_not_hold_it_or_move_it(world):
     res = run(world, pick_plan((0.5, 0.2)))
     assert not res.holding.any() and not res.info["final_holding"]
@@ -209,7 +228,7 @@ def test_a_grasp_far_from_the_cup_does_not_hold_it_or_move_it(world):
 
 
 def test_a_finger_on_the_rim_trips_the_guard_and_the_cup_stays_put(world):
-    res = run(world, pick_plan(dy=0.012))  # the left finger lands on the rim instead of beside the cup
+    res = run(world, pick_plan(dy=0.02))  # the left finger lands on the rim instead of beside the cup
     assert res.info["guard_stops"] == [1]
     assert not res.holding[2]
     assert res.object_upright and not res.object_lost
@@ -226,7 +245,8 @@ def test_a_release_opens_and_retreats_so_the_cup_stays_placed(world):
     assert res.holding.tolist() == [False, True, True, False]
     assert np.allclose(res.object_final_m[:2], [0.5, 0.2], atol=0.02)
     assert res.object_upright and abs(res.object_final_m[2] - res.object_start_m[2]) < 0.005
-    assert res.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.003, abs=0.01)
+    # a release row is sampled after the retreat, so the hand is ~10 cm above where it let go
+    assert res.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.003 + 0.10, abs=0.01)
     ok, why = judge(TaskSpec(kind="move", goal_m=[0.5, 0.2, 0.05]), res)
     assert ok, why
 
@@ -244,7 +264,7 @@ def test_same_scene_and_plan_give_bit_identical_rollouts_whatever_ran_before(wor
     scene = Scene(object_position_m=[0.47, 0.06, 0.05])
     plan = pick_plan((0.47, 0.06))
     first = run(world, plan, scene)
-    run(world, pick_plan((0.5, 0.0), dy=0.012), Scene(object_position_m=CUP))  # a guarded stop in between
+    run(world, pick_plan((0.5, 0.0), dy=0.02), Scene(object_position_m=CUP))  # a guarded stop in between
     run(world, pick_plan((0.55, -0.1)), Scene(object_position_m=[0.55, -0.1, 0.05]))
     again = run(world, plan, scene)
     assert_same_rollout(first, again)
