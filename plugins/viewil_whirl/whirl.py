@@ -34,11 +34,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from view_core.checks import check_int, check_real, seed_sequence
 from view_core.errors import AskTellOrderError, ShapeError, SpecError
 from view_core.interfaces import ExplorationProblem, Explorer, Seed
 from view_core.model import Feedback, Plan
 from view_core.registry import Registry
-from viewil_whirl._checks import as_seed_sequence, positive_int, real_in
 from viewil_whirl.vae import CorrectionVAE
 
 __all__ = ["WhirlExplorer"]
@@ -96,17 +96,17 @@ class WhirlExplorer(Explorer):
             raise SpecError(f"{owner}.problem: expected an ExplorationProblem, got {type(problem).__name__}")
         self.problem = problem
         self._registry = registry
-        self.batch_size = positive_int(owner, "batch_size", batch_size)
-        self.elite_count = positive_int(owner, "elite_count", elite_count, high=self.batch_size)
-        self.explore_prob = real_in(owner, "explore_prob", explore_prob, low=0.0, high=1.0)
-        self.latent_dim = positive_int(owner, "latent_dim", latent_dim)
-        self.kl_weight = real_in(owner, "kl_weight", kl_weight, low=0.0)
-        self.hidden = positive_int(owner, "hidden", hidden)
-        self.epochs = positive_int(owner, "epochs", epochs)
-        self.lr = real_in(owner, "lr", lr, low=0.0, strict=True)
-        self.init_std_m = real_in(owner, "init_std_m", init_std_m, low=0.0, strict=True)
-        self.min_std_m = real_in(owner, "min_std_m", min_std_m, low=0.0, strict=True)
-        self.freeze_m = real_in(owner, "freeze_m", freeze_m, low=0.0, strict=True)
+        self.batch_size = check_int(owner, "batch_size", batch_size, low=1)
+        self.elite_count = check_int(owner, "elite_count", elite_count, low=1, high=self.batch_size)
+        self.explore_prob = check_real(owner, "explore_prob", explore_prob, low=0.0, high=1.0)
+        self.latent_dim = check_int(owner, "latent_dim", latent_dim, low=1)
+        self.kl_weight = check_real(owner, "kl_weight", kl_weight, low=0.0)
+        self.hidden = check_int(owner, "hidden", hidden, low=1)
+        self.epochs = check_int(owner, "epochs", epochs, low=1)
+        self.lr = check_real(owner, "lr", lr, low=0.0, strict=True)
+        self.init_std_m = check_real(owner, "init_std_m", init_std_m, low=0.0, strict=True)
+        self.min_std_m = check_real(owner, "min_std_m", min_std_m, low=0.0, strict=True)
+        self.freeze_m = check_real(owner, "freeze_m", freeze_m, low=0.0, strict=True)
 
         sub = problem.subtask
         ws = problem.workspace
@@ -116,7 +116,7 @@ class WhirlExplorer(Explorer):
         self._held_row = int(sub.grasp_index) + 1
         self.dim = 3 * (self._n - 1)
 
-        coin_seq, torch_seq = as_seed_sequence(owner, seed).spawn(2)
+        coin_seq, torch_seq = seed_sequence(seed, owner=owner).spawn(2)
         self._rng = np.random.default_rng(coin_seq)
         self._gen = torch.Generator().manual_seed(int(torch_seq.generate_state(1, dtype=np.uint64)[0]))
         self.task_vae = CorrectionVAE.prior(
