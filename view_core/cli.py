@@ -149,7 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         loc = ".".join(str(p) for p in first["loc"])
         sys.stderr.write(f"viewil: invalid configuration: {loc}: {first['msg']}\n")
         return 2
-    except ViewilError as exc:
+    except (ViewilError, OSError) as exc:  # bad input or a missing/unreadable file: one line, no traceback
         sys.stderr.write(f"viewil: {exc}\n")
         return 2
     except KeyboardInterrupt:

@@ -178,3 +178,11 @@ def test_cli_plugins_list_table(third_party, capsys):
     assert main(["plugins", "list"]) == 0
     out = capsys.readouterr().out
     assert "viewil.compressors" in out and "broken" in out and "kaput" in out
+
+
+def test_cli_reports_a_missing_model_file_in_one_line(capsys, tmp_path):
+    missing = tmp_path / "no-such-model.pt"
+    rc = main(["learn", "--task", "pick", "--residual", "mlp", "--residual-path", str(missing), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "no-such-model.pt" in err and "Traceback" not in err
