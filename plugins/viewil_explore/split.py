@@ -55,6 +55,9 @@ class SplitExplorer(Explorer):
         pixel reward cannot see an error along the camera's line of sight, so a carried row off in depth can never
         get under ``freeze_m`` by pixels (on the learn loop's fake world, move: 5/12 trials done with "reward", 9/12
         with "error", median task rollouts 48 vs 11.5). The grasp phase always uses the reward.
+      correct_start=True: each task optimizer starts where the grasp-success rollout says the held object missed
+        the demonstration, moved back by that miss (``_corrected_start``), rather than at the prior's point it has
+        just seen fail; the box stays around the prior. Not in the paper, which starts BO at the prior.
       regrasp_after=3: consecutive task rollouts without the object held at row g+1 after which the grasp is
         rejected and the grasp search resumes (0 never resumes it). One drop can come from a task optimizer's wild
         ask; three in a row mean the grasp itself is marginal (seen in the simulated world: a rim pinch that held
@@ -75,6 +78,7 @@ class SplitExplorer(Explorer):
         freeze_m: float = 0.025,
         task_objective: str = "error",
         regrasp_after: int = 3,
+        correct_start: bool = True,
     ) -> None:
         if not isinstance(problem, ExplorationProblem):
             got = type(problem).__name__
@@ -97,6 +101,7 @@ class SplitExplorer(Explorer):
         if isinstance(regrasp_after, bool) or not isinstance(regrasp_after, int) or regrasp_after < 0:
             raise SpecError(f"{owner}.regrasp_after: expected an int >= 0, got {regrasp_after!r}", key="regrasp_after")
         self.regrasp_after = regrasp_after
+        self.correct_start = bool(correct_start)
         self._drops = 0
         self._r0: float | None = None
         self.task_optimizer_params = dict(
@@ -219,9 +224,10 @@ class SplitExplorer(Explorer):
         self._grasp_point = plan.positions_m[self._g].copy()
         n, k = self._prior.shape[0], self._g + 1
         task_rows = np.arange(k, n)
-        x0 = self._prior[task_rows]
+        prior_x = self._prior[task_rows]
         ws = self.problem.workspace
-        boxes = [Box(lower=p - self.task_delta_m, upper=p + self.task_delta_m).intersect(ws) for p in x0]
+        boxes = [Box(lower=p - self.task_delta_m, upper=p + self.task_delta_m).intersect(ws) for p in prior_x]
+        x0 = self._corrected_start(feedback, task_rows, prior_x, boxes) if self.correct_start else prior_x
         self._task = TaskSearch(
             x0_m=x0,
             boxes=boxes,
@@ -241,6 +247,26 @@ class SplitExplorer(Explorer):
             self._finish(plan)
         else:
             self._state = "task"
+
+    def _corrected_start(
+        self, feedback: Feedback, task_rows: np.ndarray, prior_x: np.ndarray, boxes: list[Box]
+    ) -> np.ndarray:
+        """Each task row's first point: where the held object missed the demonstration, moved back by the miss.
+
+        The grasp-success rollout visited the rows it covers at the prior's points with the object in hand, so the
+        object's 3-D miss there, e = object - demonstrated object, is what the hand must undo: start that row's
+        optimizer at prior - e (inside its box). Rows already under ``freeze_m`` and rows the rollout did not reach
+        keep the prior's point.
+        """
+        obj = np.asarray(feedback.rollout.object_positions_m)
+        demo = np.asarray(self.problem.subtask.prior.obj.positions_m)
+        x0 = prior_x.copy()
+        for j, row in enumerate(task_rows):
+            if row >= len(feedback.plan) or feedback.object_error_m[row] < self.freeze_m or not feedback.holding[row]:
+                continue
+            miss = obj[row] - demo[feedback.plan.index[row]]
+            x0[j] = boxes[j].clip(prior_x[j] - miss)
+        return x0
 
     def _regrasp(self) -> None:
         """Reject the grasp and resume the grasp search (created now if the prior's own grasp had held)."""

@@ -21,7 +21,7 @@ class ViewExplorer(SplitExplorer):
     """VIEW: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
 
     delta_m, object_margin_m, task_optimizer, task_optimizer_params, task_delta_m, freeze_m, task_objective,
-    regrasp_after: see ``SplitExplorer``.
+    regrasp_after, correct_start: see ``SplitExplorer``.
     The others (defaults and why):
       n_regions=100: CVT centroids in B (the reference code's 100 cells): ~5 cm apart in a 25 cm box, so every
         place a cup could be is within a local box's reach of some centroid.
@@ -72,6 +72,7 @@ class ViewExplorer(SplitExplorer):
         task_delta_m: float = 0.3,
         freeze_m: float = 0.025,
         regrasp_after: int = 3,
+        correct_start: bool = True,
         task_objective: str = "error",
     ) -> None:
         super().__init__(
@@ -85,6 +86,7 @@ class ViewExplorer(SplitExplorer):
             task_delta_m=task_delta_m,
             freeze_m=freeze_m,
             regrasp_after=regrasp_after,
+            correct_start=correct_start,
             task_objective=task_objective,
         )
         owner = "ViewExplorer"
@@ -152,6 +154,7 @@ class SplitBOExplorer(SplitExplorer):
         task_delta_m: float = 0.3,
         freeze_m: float = 0.025,
         regrasp_after: int = 3,
+        correct_start: bool = True,
         task_objective: str = "error",
     ) -> None:
         super().__init__(
@@ -165,6 +168,7 @@ class SplitBOExplorer(SplitExplorer):
             task_delta_m=task_delta_m,
             freeze_m=freeze_m,
             regrasp_after=regrasp_after,
+            correct_start=correct_start,
             task_objective=task_objective,
         )
         self.grasp_optimizer = grasp_optimizer

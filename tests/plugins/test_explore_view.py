@@ -196,7 +196,7 @@ def test_task_optimizers_learn_the_chosen_objective(objective):
     world = FakeWorld(task="move", cup_m=CUP, goal_m=GOAL, px_per_m=450.0)
     problem = world.problem(noise_m=0.05, object_noise_m=0.01, rng=np.random.default_rng(1))
     reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
-    ex = view(problem, registry=reg, task_optimizer="probe", task_objective=objective)
+    ex = view(problem, registry=reg, task_optimizer="probe", task_objective=objective, correct_start=False)
     out = run(ex, world, budget=40)
     assert out["grasp_at"] is not None
     task_opts = reg.made("optimizers", "probe")[-2:]  # the two task rows' optimizers are made last
@@ -246,3 +246,24 @@ def test_a_grasp_that_keeps_dropping_the_object_is_rejected():
     assert len(plan) == g + 2  # grasp-phase plans again: rows 0..g+1
     with pytest.raises(SpecError, match="regrasp_after"):
         ViewExplorer(problem, registry=Registry(), seed=0, regrasp_after=-1)
+
+
+def test_task_rows_start_where_the_held_object_missed_undone():
+    # pick: the grasp-success rollout carried the object to the noisy lift point; the lift row's optimizer must
+    # start at prior - (object - demonstrated object), which in this rigid fake world lands on the demonstration
+    world = FakeWorld(task="pick", cup_m=CUP, goal_m=CUP + [0, 0, 0.15])
+    problem = world.problem(noise_m=0.08, object_noise_m=0.0, rng=np.random.default_rng(3))
+    reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
+    ex = view(problem, registry=reg, task_optimizer="probe")
+    out = run(ex, world, budget=60)
+    assert out["grasp_at"] is not None
+    g = problem.subtask.grasp_index
+    grasp_plan = out["plans"][out["grasp_at"] - 1]
+    fb = world.feedback(grasp_plan)
+    miss = fb.rollout.object_positions_m[g + 1] - problem.subtask.prior.obj.positions_m[g + 1]
+    (*_, kwargs, _opt) = reg.made("optimizers", "probe")[-1]
+    want = ex.task_search.boxes[0].clip(ex._prior[g + 1] - miss)
+    assert np.linalg.norm(miss) > ex.freeze_m  # the prior's lift point really missed
+    assert np.allclose(kwargs["x0"], want)
+    first_task = world.feedback(out["plans"][out["grasp_at"]])
+    assert first_task.object_error_m[g + 1] < np.linalg.norm(miss)
