@@ -18,14 +18,14 @@ import numpy as np
 from view_core.config import LearnConfig
 from view_core.errors import ShapeError
 from view_core.interfaces import Compressor, Demonstrator, ExplorationProblem, Explorer, Residual, Robot
-from view_core.model import Demonstration, Feedback, Plan, Prior, Subtask
+from view_core.model import Demonstration, Feedback, ObjectTrack, Plan, Prior, Subtask
 from view_core.noise import make_noise
 from view_core.registry import Registry
 from view_core.reward import RewardModel
 from view_core.split import split_prior
 from view_core.tasks import judge
 
-__all__ = ["RolloutRecord", "TrialResult", "run_trial", "prepare_prior"]
+__all__ = ["RolloutRecord", "TrialResult", "load_plugins", "prepare_prior", "run_trial"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,10 +94,24 @@ class TrialResult:
         return asdict(self)
 
 
+def load_plugins(config: LearnConfig, registry: Registry) -> tuple[Compressor, Residual | None]:
+    """The trial's compressor and (optional) trained residual, loaded before any rollout so that a bad plugin name,
+    parameter or model file fails at once, naming it, without wasting a demonstration.
+    """
+    compressor: Compressor = registry.create("compressors", config.compressor, **config.compressor_params)
+    if config.residual is None:
+        return compressor, None
+    if config.residual_path is None:
+        raise ShapeError("LearnConfig.residual_path: a residual needs the path of a trained model")
+    residual: Residual = registry.load("residuals", config.residual).load(config.residual_path)
+    return compressor, residual
+
+
 def prepare_prior(
     config: LearnConfig,
     demo: Demonstration,
-    registry: Registry,
+    compressor: Compressor,
+    residual: Residual | None,
     noise_rng: np.random.Generator,
     object_rng: np.random.Generator,
 ) -> tuple[Prior, np.ndarray]:
@@ -110,9 +124,8 @@ def prepare_prior(
     obj = noisy.obj
     noisy = Prior(
         hand=noisy.hand,
-        obj=type(obj)(tag=obj.tag, times_s=obj.times_s, positions_m=obj.positions_m + offset, pixels=obj.pixels),
+        obj=ObjectTrack(tag=obj.tag, times_s=obj.times_s, positions_m=obj.positions_m + offset, pixels=obj.pixels),
     )
-    compressor: Compressor = registry.create("compressors", config.compressor, **config.compressor_params)
     kept = np.asarray(compressor.compress(noisy.hand), dtype=np.int64)
     if kept.ndim != 1 or kept.size == 0 or kept[0] != 0 or np.any(np.diff(kept) <= 0):
         raise ShapeError(
@@ -120,11 +133,7 @@ def prepare_prior(
             "expected strictly increasing indices starting at 0"
         )
     prior = noisy.take(kept)
-    if config.residual is not None:
-        if config.residual_path is None:
-            raise ShapeError("LearnConfig.residual_path: a residual needs the path of a trained model")
-        cls = registry.load("residuals", config.residual)
-        residual: Residual = cls.load(config.residual_path)
+    if residual is not None:
         p = prior.hand.positions_m.copy()
         p[1:] = p[1:] + residual.predict(p[1:])
         prior = prior.with_hand_positions(p)
@@ -156,6 +165,7 @@ def run_trial(
     seq_scene, seq_demo, seq_noise, seq_object, seq_explore = np.random.SeedSequence(seed).spawn(5)
     rng_scene, rng_demo = np.random.default_rng(seq_scene), np.random.default_rng(seq_demo)
     rng_noise, rng_object = np.random.default_rng(seq_noise), np.random.default_rng(seq_object)
+    compressor, residual = load_plugins(config, registry)
     own_robot = robot is None
     world: Robot = robot if robot is not None else registry.create("robots", config.robot, **config.robot_params)
     try:
@@ -165,7 +175,7 @@ def run_trial(
         scene = world.sample_scene(config.task, rng_scene)
         world.reset(seed=seed, scene=scene)
         demo = world.demonstrate(config.task, scene, rng_demo)
-        prior, _kept = prepare_prior(config, demo, registry, rng_noise, rng_object)
+        prior, _kept = prepare_prior(config, demo, compressor, residual, rng_noise, rng_object)
         subtasks = split_prior(prior)
         camera = world.camera
         reward = RewardModel(
@@ -231,7 +241,6 @@ def run_trial(
             prefix.append(
                 Plan(positions_m=solution.positions_m, gripper=solution.gripper, index=solution.index + sub.offset)
             )
-        # the last subtask's solution overlaps the next start row only when subtasks chain; dedupe nothing here
         solved = np.concatenate([p.positions_m for p in prefix]).tolist() if explorer_done else None
         physics_ok, reason = last_physics
         return TrialResult(

@@ -121,6 +121,14 @@ def test_residual_needs_a_path():
         run_trial(cfg, 0, robot=FakeWorld())
 
 
+def test_a_missing_model_file_fails_before_the_robot_is_touched(tmp_path):
+    world = FakeWorld()
+    cfg = LearnConfig(task="pick", residual="mlp", residual_path=str(tmp_path / "absent.pt"))
+    with pytest.raises(FileNotFoundError, match="absent.pt"):
+        run_trial(cfg, 0, robot=world)
+    assert not world._connected and world.executed == 0
+
+
 def test_config_rejects_unknown_keys_and_bad_values():
     with pytest.raises(ValueError, match="budgett"):
         LearnConfig(task="pick", budgett=3)
