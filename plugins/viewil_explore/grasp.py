@@ -65,7 +65,9 @@ class CVTGraspSearch:
     its centre's joins the visited set as a new candidate centre. Once every centroid is visited, every propose
     exploits.
 
-    centroids: (M, 3); origin_m: (3,) the prior's grasp point with reward ``origin_reward`` (R_0).
+    centroids: (M, 3); origin_m: (3,) the prior's grasp point with reward ``origin_reward`` (R_0); first_m: (3,) or
+    None, a point proposed before anything else (the object's grasp estimate, see ``SplitExplorer.object_first``),
+    which then joins the visited set like an explored centroid.
     """
 
     def __init__(
@@ -83,8 +85,10 @@ class CVTGraspSearch:
         gamma: float,
         epsilon_m: float,
         objective: str = "reward",
+        first_m: np.ndarray | None = None,
     ) -> None:
         self.box = box
+        self._first = None if first_m is None else box.clip(np.asarray(first_m, dtype=np.float64))
         self._unvisited = [np.asarray(c, dtype=np.float64) for c in centroids]
         self._points = [np.asarray(origin_m, dtype=np.float64)]
         self._rewards = [float(origin_reward)]
@@ -146,6 +150,11 @@ class CVTGraspSearch:
     # ask / tell -----------------------------------------------------------------------------------------------
     def propose(self) -> np.ndarray:
         self._guard.check_ask()
+        if self._first is not None:
+            self.last_mode = "first"
+            x = self._first.copy()
+            self._guard.asked(("explore", -1, x))
+            return x
         explore = self._rng.random() < self.p_explore()
         if explore and self._unvisited:
             row = self._sampler.select(self.unvisited, self.visited)
@@ -171,7 +180,10 @@ class CVTGraspSearch:
         mode, index, x = self._guard.told()
         r = float(reward)
         if mode == "explore":
-            del self._unvisited[index]
+            if index < 0:
+                self._first = None
+            else:
+                del self._unvisited[index]
             self._points.append(x)
             self._rewards.append(r)
             return

@@ -42,8 +42,9 @@ class SplitExplorer(Explorer):
       task_optimizer="bo", task_optimizer_params=None: the per-row task optimizer plugin and its parameters; None
         means ``TASK_OPTIMIZER_DEFAULTS`` (for "bo": UCB kappa 1.0 instead of 2.576, because task rewards are dense
         and smooth, so exploiting pays: 13 vs 22 asks to reach 2 cm from a waypoint 0.1 m/axis off, 20 seeds).
-      task_delta_m=0.3: half-width of each task row's box around its prior waypoint: 2 sigma at the default prior
-        noise of 0.15 m per axis (a box that misses the true waypoint can never freeze the row).
+      task_delta_m=0.3: half-width of each task row's box around its start (see correct_start): 2 sigma at the
+        default prior noise of 0.15 m per axis, for when the start is the prior's point (a box that misses the true
+        waypoint can never freeze the row).
       freeze_m=0.025: a task row freezes under this object error, metres. Success is judged at 4 cm from the goal;
         the error is measured against the demonstration's object estimate, itself off by one offset of ~1 cm per
         axis, and a placed object shifts 0.25-1.1 cm in the grasp (SIM-NOTES). Where the object rests on the table
@@ -55,9 +56,17 @@ class SplitExplorer(Explorer):
         pixel reward cannot see an error along the camera's line of sight, so a carried row off in depth can never
         get under ``freeze_m`` by pixels (on the learn loop's fake world, move: 5/12 trials done with "reward", 9/12
         with "error", median task rollouts 48 vs 11.5). The grasp phase always uses the reward.
-      correct_start=True: each task optimizer starts where the grasp-success rollout says the held object missed
-        the demonstration, moved back by that miss (``_corrected_start``), rather than at the prior's point it has
-        just seen fail; the box stays around the prior. Not in the paper, which starts BO at the prior.
+      correct_start=True: each task optimizer starts where the grasp-success rollout says the hand must be for the
+        held object to sit on the demonstration's track (``_corrected_start``), rather than at the prior's point,
+        and its box is centred there: the object's track is off by ~1 cm where the hand prior is off by sigma, and
+        a box around the prior misses the true waypoint on some axis for ~14% of rows at 2 sigma. Not in the
+        paper, which starts BO at the prior.
+      object_first=True: the grasp search's first candidate (rollout 2, after the prior's replay missed) is the
+        object's own grasp estimate omega^o_grasp, one corner of the paper's box B; the search then goes on from
+        both points. The hand prior carries the full noise (sigma per axis), the object estimate only the camera's
+        deprojection error (~1 cm), and a top-down grasp succeeds within a slab ~6 x 2-3 x 9 cm around the cup
+        (SIM-NOTES: sampling around an object estimate accurate to ~1 cm finds the grasp in <= 3 rollouts). Not in
+        the paper, whose search reaches the object's corner of B only after the distance rule has spread over B.
       regrasp_after=3: consecutive task rollouts without the object held at row g+1 after which the grasp is
         rejected and the grasp search resumes (0 never resumes it). One drop can come from a task optimizer's wild
         ask; three in a row mean the grasp itself is marginal (seen in the simulated world: a rim pinch that held
@@ -79,6 +88,7 @@ class SplitExplorer(Explorer):
         task_objective: str = "error",
         regrasp_after: int = 3,
         correct_start: bool = True,
+        object_first: bool = True,
     ) -> None:
         if not isinstance(problem, ExplorationProblem):
             got = type(problem).__name__
@@ -102,6 +112,7 @@ class SplitExplorer(Explorer):
             raise SpecError(f"{owner}.regrasp_after: expected an int >= 0, got {regrasp_after!r}", key="regrasp_after")
         self.regrasp_after = regrasp_after
         self.correct_start = bool(correct_start)
+        self.object_first = bool(object_first)
         self._drops = 0
         self._r0: float | None = None
         self.task_optimizer_params = dict(
@@ -138,6 +149,11 @@ class SplitExplorer(Explorer):
 
     def _grasp_search(self, r0: float) -> Any:
         raise NotImplementedError
+
+    @property
+    def first_probe(self) -> np.ndarray | None:
+        """(3,) the grasp search's first candidate with ``object_first`` (omega^o_grasp inside B), else None."""
+        return self.box.clip(self.problem.subtask.object_grasp_m) if self.object_first else None
 
     @property
     def grasp_search(self) -> Any:
@@ -226,8 +242,8 @@ class SplitExplorer(Explorer):
         task_rows = np.arange(k, n)
         prior_x = self._prior[task_rows]
         ws = self.problem.workspace
-        boxes = [Box(lower=p - self.task_delta_m, upper=p + self.task_delta_m).intersect(ws) for p in prior_x]
-        x0 = self._corrected_start(feedback, task_rows, prior_x, boxes) if self.correct_start else prior_x
+        x0 = self._corrected_start(feedback, task_rows, prior_x) if self.correct_start else prior_x
+        boxes = [Box(lower=p - self.task_delta_m, upper=p + self.task_delta_m).intersect(ws) for p in x0]
         self._task = TaskSearch(
             x0_m=x0,
             boxes=boxes,
@@ -248,24 +264,34 @@ class SplitExplorer(Explorer):
         else:
             self._state = "task"
 
-    def _corrected_start(
-        self, feedback: Feedback, task_rows: np.ndarray, prior_x: np.ndarray, boxes: list[Box]
-    ) -> np.ndarray:
-        """Each task row's first point: where the held object missed the demonstration, moved back by the miss.
+    def _corrected_start(self, feedback: Feedback, task_rows: np.ndarray, prior_x: np.ndarray) -> np.ndarray:
+        """Each task row's first point: where the hand must be for the held object to sit on the demonstration.
 
-        The grasp-success rollout visited the rows it covers at the prior's points with the object in hand, so the
-        object's 3-D miss there, e = object - demonstrated object, is what the hand must undo: start that row's
-        optimizer at prior - e (inside its box). Rows already under ``freeze_m`` and rows the rollout did not reach
-        keep the prior's point.
+        The grasp-success rollout shows where the object sits in the hand: the offset o = object - hand (3-D, the
+        hand being where the robot reports it arrived) at the last row up to this one where it was held (or at
+        the rollout's last held row, for rows it did not reach). Carried rigidly, the object is on the
+        demonstration's point d when the hand is at d - o, so that row's optimizer starts there (inside the
+        workspace) and its box is centred there.
+        At a held row this is the hand moved back by the object's miss; at a release, and at rows the grasp
+        rollout never visited (everything after row g+1), it is the held offset carried forward: the prior's
+        point, off by the full prior noise, is a worse start. Rows the rollout already brought under
+        ``freeze_m`` keep the prior's point, and so does every row when the object was never seen held.
         """
+        hand = np.asarray(feedback.rollout.ee_positions_m)
         obj = np.asarray(feedback.rollout.object_positions_m)
         demo = np.asarray(self.problem.subtask.prior.obj.positions_m)
+        held = np.asarray(feedback.holding, dtype=bool) & (not feedback.object_lost)
+        m = len(feedback.plan)
+        if not held.any():
+            return prior_x.copy()
         x0 = prior_x.copy()
         for j, row in enumerate(task_rows):
-            if row >= len(feedback.plan) or feedback.object_error_m[row] < self.freeze_m or not feedback.holding[row]:
+            if row < m and feedback.object_error_m[row] < self.freeze_m:
                 continue
-            miss = obj[row] - demo[feedback.plan.index[row]]
-            x0[j] = boxes[j].clip(prior_x[j] - miss)
+            h = int(np.flatnonzero(held[: min(row, m - 1) + 1])[-1]) if held[: min(row, m - 1) + 1].any() else -1
+            if h < 0:
+                continue
+            x0[j] = self.problem.workspace.clip(demo[row] - (obj[h] - hand[h]))
         return x0
 
     def _regrasp(self) -> None:

@@ -21,7 +21,7 @@ class ViewExplorer(SplitExplorer):
     """VIEW: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
 
     delta_m, object_margin_m, task_optimizer, task_optimizer_params, task_delta_m, freeze_m, task_objective,
-    regrasp_after, correct_start: see ``SplitExplorer``.
+    regrasp_after, correct_start, object_first: see ``SplitExplorer``.
     The others (defaults and why):
       n_regions=100: CVT centroids in B (the reference code's 100 cells): ~5 cm apart in a 25 cm box, so every
         place a cup could be is within a local box's reach of some centroid.
@@ -74,6 +74,7 @@ class ViewExplorer(SplitExplorer):
         regrasp_after: int = 3,
         correct_start: bool = True,
         task_objective: str = "error",
+        object_first: bool = True,
     ) -> None:
         super().__init__(
             problem,
@@ -88,6 +89,7 @@ class ViewExplorer(SplitExplorer):
             regrasp_after=regrasp_after,
             correct_start=correct_start,
             task_objective=task_objective,
+            object_first=object_first,
         )
         owner = "ViewExplorer"
         self.n_regions = check_int(owner, "n_regions", n_regions, low=1)
@@ -128,6 +130,7 @@ class ViewExplorer(SplitExplorer):
             gamma=self.gamma,
             epsilon_m=self.epsilon_m,
             objective=self.local_objective,
+            first_m=self.first_probe,
         )
 
 
@@ -156,6 +159,7 @@ class SplitBOExplorer(SplitExplorer):
         regrasp_after: int = 3,
         correct_start: bool = True,
         task_objective: str = "error",
+        object_first: bool = True,
     ) -> None:
         super().__init__(
             problem,
@@ -170,11 +174,14 @@ class SplitBOExplorer(SplitExplorer):
             regrasp_after=regrasp_after,
             correct_start=correct_start,
             task_objective=task_objective,
+            object_first=object_first,
         )
         self.grasp_optimizer = grasp_optimizer
         self.grasp_optimizer_params = dict(grasp_optimizer_params or {})
 
     def _grasp_search(self, r0: float) -> BoxGraspSearch:
         origin = self._prior[self._g]
-        opt = self._optimizer(self.grasp_optimizer, self.grasp_optimizer_params, self.box, origin)
+        probe = self.first_probe
+        x0 = origin if probe is None else probe
+        opt = self._optimizer(self.grasp_optimizer, self.grasp_optimizer_params, self.box, x0)
         return BoxGraspSearch(optimizer=opt, origin_m=origin, origin_reward=r0)

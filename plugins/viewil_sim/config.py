@@ -37,7 +37,10 @@ class SimConfig:
         the palm on the rim), which keeps cups from being knocked over or flung (15 N: the same grasp region).
       pregrasp_height_m: a grasp is approached vertically from this far above it. retreat_height_m: after a release
         the hand rises this far, so the fingers do not drag the object. close_s / open_s: time given to the fingers.
-      settle_s: the hand holds still this long after the last waypoint before the final state is read.
+      settle_s: the hand holds still this long after a release's retreat and after the last waypoint.
+      carry_clearance_m: a held cup is carried at least this far above the table (the carry floor, see
+        ``viewil_sim.rollout``); pressed onto the table while dragged, its base friction swings it about the pinch
+        axis and tips it.
       hold_force_n: least normal force on *each* finger for a two-finger pinch to count as holding.
     Cup (a cylinder, since pybullet_data's mug does not fit the 8 cm gripper) and table:
       cup_radius_m: 0.025, a 5 cm espresso/tea cup. A grasp succeeds only while neither open finger lands on the rim,
@@ -73,6 +76,7 @@ class SimConfig:
     close_s: float = 0.5
     open_s: float = 0.25
     settle_s: float = 0.25
+    carry_clearance_m: float = 0.005
     hold_force_n: float = 1.0
     cup_radius_m: float = 0.025
     cup_height_m: float = 0.10
@@ -92,7 +96,14 @@ class SimConfig:
     def __post_init__(self) -> None:
         ints = {"ik_every_steps", "ik_iterations", "image_width_px", "image_height_px", "demo_samples"}
         vectors = {"camera_eye_m", "camera_target_m"}
-        non_negative = {"guard_force_n", "pregrasp_height_m", "retreat_height_m", "settle_s", "grasp_height_m"}
+        non_negative = {
+            "guard_force_n",
+            "pregrasp_height_m",
+            "retreat_height_m",
+            "settle_s",
+            "grasp_height_m",
+            "carry_clearance_m",
+        }
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in vectors:

@@ -3,17 +3,19 @@
 From wherever the hand is (home after a reset), for each waypoint i, clipped into the workspace:
 - the gripper goes open -> closed at i (a grasp): straight to a pre-grasp ``pregrasp_height_m`` above it, a guarded
   vertical descent (stops when the robot-cup contact force exceeds ``guard_force_n``), close for ``close_s``;
-- it goes closed -> open at i (a release): straight to it, open for ``open_s``, and after the sample retreat
-  straight up ``retreat_height_m`` so the fingers do not drag the cup;
+- it goes closed -> open at i (a release): straight to it, open for ``open_s``, retreat straight up
+  ``retreat_height_m`` so the fingers do not drag the cup, and hold still ``settle_s``;
 - otherwise straight to it.
-While the fingers hold the cup, no target takes the hand lower than where it would set the cup down on the table
-(the grasp's hand height minus how far the cup then stood above its resting height): a compliant arm would stop
-there too, and pressing a held cup into the table only squeezes it out of the fingers. So a noisy waypoint below the
-table carries the cup along the table top, and a release there sets it down.
+While the fingers hold the cup, no target takes the hand lower than where the cup would clear the table by
+``carry_clearance_m`` (the grasp's hand height minus how far the cup then stood above its resting height, plus the
+clearance): a compliant arm would stop there too, pressing a held cup into the table only squeezes it out of the
+fingers, and dragging it over the table tips it. So a noisy waypoint below the table carries the cup just over the
+table top, and a release there sets it down.
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
-gripper action (for a release, after the retreat: a cup that tips once the fingers leave it must show in the
-sample, or an explorer would accept a placement that then falls over): hand position, cup position and pixel,
-holding. After the last one the hand holds still for ``settle_s`` and the final cup state is read.
+gripper action (for a release, after the retreat and the settle: a cup that tips once the fingers leave it, even
+slowly, must show in the sample, or an explorer would accept a placement that then falls over): hand position, cup
+position and pixel, holding. After the last one the hand holds still for ``settle_s`` (unless that one was a
+release, which already did) and the final cup state is read.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
         lost = False
         here = arm.ee_position()
         carry_floor_z = -np.inf
+        settled = False  # the last waypoint was a release that already held still for settle_s
         for i in range(n):
             target = targets[i]
             if arm.closed and target[2] < carry_floor_z:
@@ -69,24 +72,29 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
                 arm.set_gripper(closed=True)
                 drv.hold_still(cfg.close_s)
                 here = arm.ee_position()
-                carry_floor_z = float(here[2]) - max(0.0, float(stage.cup_state().position_m[2]) - cfg.cup_rest_z_m)
+                rise = float(stage.cup_state().position_m[2]) - cfg.cup_rest_z_m
+                carry_floor_z = float(here[2]) - max(0.0, rise) + cfg.carry_clearance_m
             else:
                 drv.move(here, target)
                 here = target
                 if opens:
                     arm.set_gripper(closed=False)
                     drv.hold(target, cfg.open_s)
-            if opens and cfg.retreat_height_m > 0:
-                up = here.copy()
-                up[2] = max(min(here[2] + cfg.retreat_height_m, top_z), here[2])
-                drv.move(here, up)
-                here = up
+            if opens:
+                if cfg.retreat_height_m > 0:
+                    up = here.copy()
+                    up[2] = max(min(here[2] + cfg.retreat_height_m, top_z), here[2])
+                    drv.move(here, up)
+                    here = up
+                drv.hold(here, cfg.settle_s)
+            settled = opens
             state = stage.cup_state()
             ee[i] = arm.ee_position()
             obj[i] = state.position_m
             holding[i] = stage.holding(state)
             lost = lost or stage.lost(state.position_m)
-        drv.hold(here, cfg.settle_s)
+        if not settled:
+            drv.hold(here, cfg.settle_s)
         final = stage.cup_state()
         lost = lost or stage.lost(final.position_m)
     finally:

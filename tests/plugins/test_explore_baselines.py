@@ -90,10 +90,26 @@ def test_unified_bo_is_done_only_when_holding_and_every_task_row_is_close():
         assert not (fb.holding[2] and np.all(fb.object_error_m[2:] < ex.freeze_m))
 
 
-def test_ours_bo_grasp_is_one_optimizer_over_the_box_from_the_prior_grasp():
+def test_ours_bo_grasp_starts_at_the_object_grasp_estimate_by_default():
     world, problem = setup()
     reg = RecordingRegistry({("optimizers", "rec"): Recorder})
     ex = reg.create("explorers", "ours-bo", problem, registry=reg, seed=0, grasp_optimizer="rec")
+    first = ex.ask()
+    ex.tell(world.feedback(first))
+    plan = ex.ask()
+    (made,) = reg.made("optimizers", "rec")
+    *_, kwargs, opt = made
+    probe = ex.box.clip(problem.subtask.object_grasp_m)
+    assert np.array_equal(kwargs["x0"], probe) and np.array_equal(ex.first_probe, probe)
+    # nothing was told yet: the optimizer only knows points it asked, and the probe is its first
+    assert opt.told == [] and np.allclose(plan.positions_m[1], probe)
+    assert not np.allclose(probe, first.positions_m[1])
+
+
+def test_ours_bo_grasp_is_one_optimizer_over_the_box_from_the_prior_grasp():
+    world, problem = setup()
+    reg = RecordingRegistry({("optimizers", "rec"): Recorder})
+    ex = reg.create("explorers", "ours-bo", problem, registry=reg, seed=0, grasp_optimizer="rec", object_first=False)
     first = ex.ask()
     fb = world.feedback(first)
     ex.tell(fb)

@@ -38,7 +38,7 @@ class Factory:
         return opt
 
 
-def search(centroids, *, alpha=0.005, gamma=10.0, seed=0, objective="reward", sampler=None, factory=None):
+def search(centroids, *, alpha=0.005, gamma=10.0, seed=0, objective="reward", sampler=None, factory=None, first_m=None):
     return CVTGraspSearch(
         box=BOX,
         centroids=centroids,
@@ -52,6 +52,7 @@ def search(centroids, *, alpha=0.005, gamma=10.0, seed=0, objective="reward", sa
         gamma=gamma,
         epsilon_m=0.05,
         objective=objective,
+        first_m=first_m,
     )
 
 
@@ -97,6 +98,20 @@ def test_explore_moves_a_centroid_to_visited_with_its_reward():
     assert np.array_equal(s.visited, [ORIGIN, CENTROIDS[0]])
     assert np.allclose(s.visited_rewards, [R0, -0.12])
     assert np.array_equal(s.unvisited, CENTROIDS[1:])
+
+
+def test_a_first_point_is_proposed_before_any_draw_and_joins_the_visited_set():
+    sampler = FirstSampler()
+    s = search(CENTROIDS, sampler=sampler, first_m=np.array([0.45, 0.3, 0.7]))  # y outside B: clipped into it
+    rng_state = s._rng.bit_generator.state
+    x = s.propose()
+    assert np.array_equal(x, [0.45, 0.2, 0.7]) and s.last_mode == "first"
+    assert sampler.calls == [] and s._rng.bit_generator.state == rng_state  # no draw, no sampler call
+    s.observe(-0.05)
+    assert np.array_equal(s.visited, [ORIGIN, [0.45, 0.2, 0.7]]) and np.allclose(s.visited_rewards, [R0, -0.05])
+    assert np.array_equal(s.unvisited, CENTROIDS)  # every centroid is still to be tried
+    explore(s, [-0.1])
+    assert np.array_equal(sampler.calls[0][1], [ORIGIN, [0.45, 0.2, 0.7]])  # the sampler sees both points
 
 
 def test_order_is_enforced():

@@ -163,9 +163,10 @@ def test_components_are_created_by_name_through_the_registry():
 
 def test_same_seed_gives_the_same_plans():
     world, problem = setup()
-    a = run(view(problem, seed=3), world, budget=25)["plans"]
-    b = run(view(problem, seed=3), world, budget=25)["plans"]
-    c = run(view(problem, seed=4), world, budget=25)["plans"]
+    # without the object-first probe, so that the seeded search (not the probe) makes the plans
+    a = run(view(problem, seed=3, object_first=False), world, budget=25)["plans"]
+    b = run(view(problem, seed=3, object_first=False), world, budget=25)["plans"]
+    c = run(view(problem, seed=4, object_first=False), world, budget=25)["plans"]
     assert len(a) == len(b) and all(np.array_equal(p.positions_m, q.positions_m) for p, q in zip(a, b, strict=True))
     assert any(not np.array_equal(p.positions_m, q.positions_m) for p, q in zip(a, c, strict=False))
 
@@ -267,3 +268,42 @@ def test_task_rows_start_where_the_held_object_missed_undone():
     assert np.allclose(kwargs["x0"], want)
     first_task = world.feedback(out["plans"][out["grasp_at"]])
     assert first_task.object_error_m[g + 1] < np.linalg.norm(miss)
+
+
+def test_task_rows_start_where_the_held_object_lands_on_the_demonstration():
+    world, problem = setup(task="move", noise=0.1, seed=2, object_noise=0.0)
+    reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
+    ex = view(problem, registry=reg, task_optimizer="probe")
+    g = problem.subtask.grasp_index
+    grasp_fb = None
+    while ex.phase == "grasp":
+        fb = world.feedback(ex.ask())
+        ex.tell(fb)
+        grasp_fb = fb
+    assert grasp_fb is not None and grasp_fb.holding[g + 1] and len(grasp_fb.plan) == g + 2
+    # the object's place in the hand, seen at row g+1 of the grasp-success rollout, carried to every task row
+    offset = grasp_fb.rollout.object_positions_m[g + 1] - grasp_fb.rollout.ee_positions_m[g + 1]
+    demo = problem.subtask.prior.obj.positions_m
+    task_opts = reg.made("optimizers", "probe")[-2:]
+    for row, (_, _, (bounds,), kwargs, _) in zip((g + 1, g + 2), task_opts, strict=True):
+        want = problem.workspace.clip(demo[row] - offset)
+        assert np.allclose(kwargs["x0"], want), row
+        assert not np.allclose(kwargs["x0"], ex._prior[row], atol=0.02)  # not the prior's point (0.1 m noise)
+        box = problem.workspace.intersect(type(bounds)(lower=want - ex.task_delta_m, upper=want + ex.task_delta_m))
+        assert np.allclose(bounds.lower, box.lower) and np.allclose(bounds.upper, box.upper)
+    # the fake world carries the object rigidly, so that start solves the task in the next rollout
+    plan = ex.ask()
+    ex.tell(world.feedback(plan))
+    assert ex.done and np.all(world.feedback(ex.solution).object_error_m[g + 1 :] < ex.freeze_m)
+
+
+def test_without_correct_start_task_rows_start_at_the_prior():
+    world, problem = setup(task="move", noise=0.1, seed=2, object_noise=0.0)
+    reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
+    ex = view(problem, registry=reg, task_optimizer="probe", correct_start=False)
+    while ex.phase == "grasp":
+        ex.tell(world.feedback(ex.ask()))
+    g = problem.subtask.grasp_index
+    for row, (_, _, (bounds,), kwargs, _) in zip((g + 1, g + 2), reg.made("optimizers", "probe")[-2:], strict=True):
+        assert np.array_equal(kwargs["x0"], ex._prior[row])
+        assert np.allclose(bounds.lower, problem.workspace.clip(ex._prior[row] - ex.task_delta_m))

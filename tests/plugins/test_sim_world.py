@@ -251,6 +251,33 @@ def test_a_release_opens_and_retreats_so_the_cup_stays_placed(world):
     assert ok, why
 
 
+def test_a_release_row_is_sampled_once_the_cup_has_settled(world):
+    plan = Plan(
+        positions_m=[[0.42, 0.0, 0.32], [0.5, 0.0, GRASP_Z], [0.5, 0.2, GRASP_Z + 0.003]],
+        gripper=[0, 1, 0],
+        index=[0, 1, 2],
+    )
+    res = run(world, plan)
+    # the hand held still settle_s after the retreat before the sample, and not again after the last row
+    assert np.allclose(res.object_positions_m[-1], res.object_final_m, atol=1e-4)
+    assert not res.holding[-1] and res.object_upright
+
+
+@pytest.mark.parametrize("clearance", [0.0, 0.005])
+def test_a_held_cup_is_carried_clear_of_the_table(clearance):
+    plan = Plan(
+        positions_m=[[0.42, 0.0, 0.32], [0.5, 0.0, GRASP_Z], [0.5, 0.15, 0.0]],  # the last row is under the table
+        gripper=[0, 1, 1],
+        index=[0, 1, 2],
+    )
+    with PandaWorld(carry_clearance_m=clearance) as w:
+        res = run(w, plan)
+    rise = res.object_positions_m[2, 2] - res.object_start_m[2]
+    assert res.holding[2] and res.object_upright
+    assert rise == pytest.approx(clearance, abs=0.002)  # the cup's base clears the table by the clearance
+    assert np.allclose(res.object_positions_m[2, :2], [0.5, 0.15], atol=0.02)
+
+
 def test_render_gives_frames_at_the_render_rate():
     with PandaWorld(image_width_px=64, image_height_px=48, render_hz=10.0) as w:
         w.reset()
