@@ -29,7 +29,11 @@ class LearnConfig(BaseModel):
     noise_model: Literal["none", "gaussian", "tanh"] = "gaussian"
     noise_std_m: float = Field(0.15, ge=0.0, description="Gaussian per-axis sigma of the prior's waypoints, metres")
     object_noise_std_m: float = Field(
-        0.01, ge=0.0, description="per-axis sigma of one offset on the object's 3-D track (deprojection error), metres"
+        0.01,
+        ge=0.0,
+        description="per-axis sigma of the camera's 3-D bias (calibration, deprojection), metres: one offset on the "
+        "demonstration's object track and on every rollout's observed object positions, so rewards cancel it and "
+        "acting on the object estimate (a grasp) does not",
     )
     residual: str | None = Field(None, description="residual plugin name; needs residual_path")
     residual_path: str | None = None

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -18,14 +18,14 @@ import numpy as np
 from view_core.config import LearnConfig
 from view_core.errors import ShapeError
 from view_core.interfaces import Compressor, Demonstrator, ExplorationProblem, Explorer, Residual, Robot
-from view_core.model import Demonstration, Feedback, ObjectTrack, Plan, Prior, Subtask
+from view_core.model import Demonstration, Feedback, ObjectTrack, Plan, Prior, RolloutResult, Subtask
 from view_core.noise import make_noise
 from view_core.registry import Registry
 from view_core.reward import RewardModel
 from view_core.split import split_prior
 from view_core.tasks import judge
 
-__all__ = ["RolloutRecord", "TrialResult", "load_plugins", "prepare_prior", "run_trial"]
+__all__ = ["RolloutRecord", "TrialResult", "load_plugins", "observed", "prepare_prior", "run_trial"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -114,10 +114,12 @@ def prepare_prior(
     residual: Residual | None,
     noise_rng: np.random.Generator,
     object_rng: np.random.Generator,
-) -> tuple[Prior, np.ndarray]:
+) -> tuple[Prior, np.ndarray, np.ndarray]:
     """Distort, compress and (optionally) correct the demonstration's prior.
 
-    Returns the compressed prior and the kept sample indices (K,) into the dense demonstration.
+    Returns the compressed prior, the kept sample indices (K,) into the dense demonstration, and the camera's 3-D
+    bias (3,) metres, added to the object's track here and to every rollout's observed object positions by
+    ``observed`` (the same fixed camera measures both).
     """
     noisy = make_noise(config.noise_model, std_m=config.noise_std_m).distort(demo, noise_rng)
     offset = object_rng.normal(0.0, config.object_noise_std_m, size=3)
@@ -137,7 +139,24 @@ def prepare_prior(
         p = prior.hand.positions_m.copy()
         p[1:] = p[1:] + residual.predict(p[1:])
         prior = prior.with_hand_positions(p)
-    return prior, kept
+    return prior, kept, offset
+
+
+def observed(rollout: RolloutResult, bias_m: np.ndarray) -> RolloutResult:
+    """The rollout as the camera reports it: its 3-D object positions shifted by the camera's bias (3,) metres.
+
+    The bias (calibration and deprojection error) is the one already on the demonstration's object track, so
+    rewards and errors, which compare the two, cancel it, as they do with a real fixed camera; the robot's own
+    positions (the hand) do not carry it, so acting on an object estimate (a grasp) still pays it. Pixels come from
+    the 2-D detection, not from depth, and are left as measured. The physical judge reads the unshifted rollout.
+    """
+    b = np.asarray(bias_m, dtype=np.float64)
+    return replace(
+        rollout,
+        object_positions_m=rollout.object_positions_m + b,
+        object_start_m=rollout.object_start_m + b,
+        object_final_m=rollout.object_final_m + b,
+    )
 
 
 def _full_plan(prefix: list[Plan], sub: Subtask, plan: Plan) -> tuple[Plan, int]:
@@ -175,7 +194,7 @@ def run_trial(
         scene = world.sample_scene(config.task, rng_scene)
         world.reset(seed=seed, scene=scene)
         demo = world.demonstrate(config.task, scene, rng_demo)
-        prior, _kept = prepare_prior(config, demo, compressor, residual, rng_noise, rng_object)
+        prior, _kept, camera_bias = prepare_prior(config, demo, compressor, residual, rng_noise, rng_object)
         subtasks = split_prior(prior)
         camera = world.camera
         reward = RewardModel(
@@ -201,15 +220,16 @@ def run_trial(
                 world.reset(seed=seed, scene=scene)
                 tr = time.perf_counter()
                 rollout = world.execute(full)
+                seen = observed(rollout, camera_bias)
                 rows = slice(start, start + len(plan))
-                fb_full = reward.feedback(prior.obj, full, rollout)
+                fb_full = reward.feedback(prior.obj, full, seen)
                 fb = Feedback(
                     plan=plan,
                     rewards=fb_full.rewards[rows],
                     object_error_m=fb_full.object_error_m[rows],
                     holding=fb_full.holding[rows],
                     object_lost=rollout.object_lost,
-                    rollout=rollout,
+                    rollout=seen,
                 )
                 explorer.tell(fb)
                 last_physics = judge(demo.task, rollout) if k == len(subtasks) - 1 else (False, "earlier subtask")

@@ -65,13 +65,14 @@ class GaussianNoise(NoiseModel):
 class TanhField(NoiseModel):
     """eta(x) = scale_m * tanh((x - centre_m) / length_m), per axis.
 
-    The defaults were fitted (random search) so that over the
-    reachable waypoints (x 0.3-0.7, y -0.35-0.35, z 0.64-1.1 m) distortions span about 4-30 cm, as the paper states.
+    The defaults were fitted (random search) so that over the simulated world's workspace (robot base frame, table
+    top at z = 0: x 0.3-0.68, y -0.32-0.32, z 0.01-0.4 m) distortions span about 4-29 cm (median 18 cm), as the
+    paper states (4-30 cm).
     """
 
-    centre_m: np.ndarray = field(default_factory=lambda: np.array([0.25, -0.26, 0.66]))
-    length_m: np.ndarray = field(default_factory=lambda: np.array([0.38, 0.57, 0.13]))
-    scale_m: np.ndarray = field(default_factory=lambda: np.array([0.16, 0.17, 0.24]))
+    centre_m: np.ndarray = field(default_factory=lambda: np.array([0.213, -0.281, 0.082]))
+    length_m: np.ndarray = field(default_factory=lambda: np.array([0.378, 0.655, 0.217]))
+    scale_m: np.ndarray = field(default_factory=lambda: np.array([0.142, 0.198, 0.243]))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "centre_m", as_array("TanhField.centre_m", self.centre_m, (3,)))

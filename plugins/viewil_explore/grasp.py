@@ -65,8 +65,10 @@ class CVTGraspSearch:
     its centre's joins the visited set as a new candidate centre. Once every centroid is visited, every propose
     exploits.
 
-    centroids: (M, 3); origin_m: (3,) the prior's grasp point with reward ``origin_reward`` (R_0); first_m: (3,) or
-    None, a point proposed before anything else (the object's grasp estimate, see ``SplitExplorer.object_first``),
+    centroids: (M, 3), or a zero-argument function returning them, called at the first exploration (k-means
+    costs ~45 ms, and a search that the first candidate ends never needs it). origin_m: (3,) the prior's grasp
+    point with reward ``origin_reward`` (R_0). first_m: (3,) or None, a point proposed before anything else (the
+    object's grasp estimate, see ``SplitExplorer.object_first``),
     which then joins the visited set like an explored centroid.
     """
 
@@ -74,7 +76,7 @@ class CVTGraspSearch:
         self,
         *,
         box: Box,
-        centroids: np.ndarray,
+        centroids: np.ndarray | Callable[[], np.ndarray],
         origin_m: np.ndarray,
         origin_reward: float,
         reward_scale: float,
@@ -89,7 +91,8 @@ class CVTGraspSearch:
     ) -> None:
         self.box = box
         self._first = None if first_m is None else box.clip(np.asarray(first_m, dtype=np.float64))
-        self._unvisited = [np.asarray(c, dtype=np.float64) for c in centroids]
+        self._centroids = centroids
+        self._pool: list[np.ndarray] | None = None
         self._points = [np.asarray(origin_m, dtype=np.float64)]
         self._rewards = [float(origin_reward)]
         self._scale = float(reward_scale)
@@ -120,6 +123,13 @@ class CVTGraspSearch:
     def unvisited(self) -> np.ndarray:
         """(U, 3) centroids not tried yet."""
         return np.array(self._unvisited).reshape(-1, 3)
+
+    @property
+    def _unvisited(self) -> list[np.ndarray]:
+        if self._pool is None:
+            c = self._centroids() if callable(self._centroids) else self._centroids
+            self._pool = [np.asarray(row, dtype=np.float64) for row in np.asarray(c, dtype=np.float64)]
+        return self._pool
 
     @property
     def centre(self) -> np.ndarray | None:

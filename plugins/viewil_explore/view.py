@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -106,20 +107,22 @@ class ViewExplorer(SplitExplorer):
             )
         self.local_objective = local_objective
         cvt_seq, sampler_seq, rng_seq = self._grasp_seq.spawn(3)
-        self.centroids = cvt_centroids(
-            self.box,
-            n_regions=self.n_regions,
-            n_samples=self.n_samples,
-            seed=cvt_seq,
-            n_init=check_int(owner, "kmeans_n_init", kmeans_n_init, low=1),
-        )
+        self._cvt_seq = cvt_seq
+        self.kmeans_n_init = check_int(owner, "kmeans_n_init", kmeans_n_init, low=1)
         self.sampler: Sampler = registry.create("samplers", sampler, seed=sampler_seq, **(sampler_params or {}))
         self._rng = np.random.default_rng(rng_seq)
+
+    @cached_property
+    def centroids(self) -> np.ndarray:
+        """(n_regions, 3) B's CVT centroids, computed on first use (seeded: the same whenever that is)."""
+        return cvt_centroids(
+            self.box, n_regions=self.n_regions, n_samples=self.n_samples, seed=self._cvt_seq, n_init=self.kmeans_n_init
+        )
 
     def _grasp_search(self, r0: float) -> CVTGraspSearch:
         return CVTGraspSearch(
             box=self.box,
-            centroids=self.centroids,
+            centroids=lambda: self.centroids,
             origin_m=self._prior[self._g],
             origin_reward=r0,
             reward_scale=abs(r0) if r0 != 0 else 1.0,

@@ -36,7 +36,9 @@ class SimConfig:
       guard_force_n: a grasp's descent stops once the robot-cup contact normal force exceeds this (a finger or
         the palm on the rim), which keeps cups from being knocked over or flung (15 N: the same grasp region).
       pregrasp_height_m: a grasp is approached vertically from this far above it. retreat_height_m: after a release
-        the hand rises this far, so the fingers do not drag the object. close_s / open_s: time given to the fingers.
+        the hand rises this far, so the fingers do not drag the object. open_s: time given to opening fingers.
+      close_s, close_min_s: closing fingers get at most close_s, and the grasp goes on once both have stopped (on
+        the cup, or at their stop) but not before close_min_s (``Driver.close_fingers``).
       settle_s: the hand holds still this long after a release's retreat and after the last waypoint.
       carry_clearance_m: a held cup is carried at least this far above the table (the carry floor, see
         ``viewil_sim.rollout``); pressed onto the table while dragged, its base friction swings it about the pinch
@@ -74,6 +76,7 @@ class SimConfig:
     pregrasp_height_m: float = 0.10
     retreat_height_m: float = 0.10
     close_s: float = 0.5
+    close_min_s: float = 0.1
     open_s: float = 0.25
     settle_s: float = 0.25
     carry_clearance_m: float = 0.005
@@ -103,6 +106,7 @@ class SimConfig:
             "settle_s",
             "grasp_height_m",
             "carry_clearance_m",
+            "close_min_s",
         }
         for f in fields(self):
             value = getattr(self, f.name)
@@ -126,6 +130,11 @@ class SimConfig:
             raise SpecError(
                 f"SimConfig.demo_hz: must divide the 240 Hz physics rate (e.g. 10, 20, 30), got {self.demo_hz!r}",
                 key="demo_hz",
+            )
+        if self.close_min_s > self.close_s:
+            raise SpecError(
+                f"SimConfig.close_min_s: expected <= close_s ({self.close_s}), got {self.close_min_s}",
+                key="close_min_s",
             )
         if self.demo_samples < 20:
             raise SpecError(

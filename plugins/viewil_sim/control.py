@@ -20,6 +20,8 @@ __all__ = ["Driver", "segment_steps"]
 
 #: a guarded descent keeps watching the contact force this many blocks after its path ends (the arm still lags)
 _GUARD_SETTLE_BLOCKS = 3
+#: closing fingers count as settled below this joint speed, m/s, for two checks in a row
+_FINGERS_STILL_MPS = 1e-3
 
 
 def segment_steps(distance_m: float, speed_mps: float, max_s: float) -> int:
@@ -89,6 +91,22 @@ class Driver:
             go(target_list)
             self.step(k)
             done += k
+
+    def close_fingers(self, *, max_s: float, min_s: float) -> None:
+        """Step with the arm's joint targets unchanged while the (already commanded) fingers close: until both have
+        stopped (on the object, or at their stop) for two checks ``every`` steps apart, after at least ``min_s``, or
+        for ``max_s`` at most. A position-controlled finger that has stopped against the object already presses
+        with its full force, so waiting longer only costs steps (a gripper reports "grasp done" the same way).
+        """
+        n_max, n_min = round(max_s / TIME_STEP_S), round(min_s / TIME_STEP_S)
+        done, still = 0, 0
+        while done < n_max:
+            k = min(self.every, n_max - done)
+            self.step(k)
+            done += k
+            still = still + 1 if self.arm.finger_speed_mps() < _FINGERS_STILL_MPS else 0
+            if done >= n_min and still >= 2:
+                return
 
     def hold_still(self, seconds: float) -> None:
         """Step with the current joint targets unchanged (after a guarded stop froze the arm)."""

@@ -2,7 +2,8 @@
 
 From wherever the hand is (home after a reset), for each waypoint i, clipped into the workspace:
 - the gripper goes open -> closed at i (a grasp): straight to a pre-grasp ``pregrasp_height_m`` above it, a guarded
-  vertical descent (stops when the robot-cup contact force exceeds ``guard_force_n``), close for ``close_s``;
+  vertical descent (stops when the robot-cup contact force exceeds ``guard_force_n``), close (until the fingers stop,
+  within ``close_min_s`` to ``close_s``);
 - it goes closed -> open at i (a release): straight to it, open for ``open_s``, retreat straight up
   ``retreat_height_m`` so the fingers do not drag the cup, and hold still ``settle_s``;
 - otherwise straight to it.
@@ -70,7 +71,7 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
                 # close with the arm held where it stopped: creeping on under IK would press the cup into the table
                 arm.freeze()
                 arm.set_gripper(closed=True)
-                drv.hold_still(cfg.close_s)
+                drv.close_fingers(max_s=cfg.close_s, min_s=cfg.close_min_s)
                 here = arm.ee_position()
                 rise = float(stage.cup_state().position_m[2]) - cfg.cup_rest_z_m
                 carry_floor_z = float(here[2]) - max(0.0, rise) + cfg.carry_clearance_m

@@ -190,6 +190,11 @@ def test_shipped_campaigns_match_the_paper_studies():
     res = load_spec(CAMPAIGNS / "residual.toml")
     assert res.base["noise_model"] == "tanh" and res.residual is not None and res.residual.train_trials == 50
     assert res.report.compare == ["view", "view-residual"] and res.uses_residual("view-residual")
+    search = load_spec(CAMPAIGNS / "grasp-search.toml")
+    arms = {name: v.get("explorer_params", {}) for name, v in search.variants.items()}
+    assert [n for n, p in arms.items() if p.get("object_first", True)] == ["view"]  # the one reference arm
+    assert {v["explorer"] for v in search.variants.values()} == {"view", "ours-bo"}
+    assert search.campaign.seed == expl.campaign.seed and search.base == expl.base  # the same priors
     quick = load_spec(CAMPAIGNS / "quick.toml")
     assert count_trials(quick)["main"] == 3 * 2 * 5
     whirl = load_spec(CAMPAIGNS / "whirl.toml")

@@ -7,7 +7,7 @@ from fake_world import FakeWorld
 from view_core.config import LearnConfig
 from view_core.errors import ShapeError
 from view_core.interfaces import Explorer
-from view_core.learn import run_trial
+from view_core.learn import observed, run_trial
 from view_core.model import Plan
 from view_core.registry import Registry
 
@@ -66,6 +66,37 @@ def test_prior_replay_without_noise_solves_in_one_rollout():
     assert res.success and res.rollouts == 1 and res.grasp_rollouts == 1 and res.task_rollouts == 0
     assert res.waypoints == 3
     assert world.executed == 1
+
+
+def test_the_camera_bias_shifts_observed_object_positions_only():
+    world = FakeWorld()
+    world.connect()
+    plan = Plan(positions_m=[[0.4, 0.0, 0.3], [0.5, 0.0, 0.1]], gripper=[0, 1], index=[0, 1])
+    world.reset(seed=0, scene=world.sample_scene("pick", np.random.default_rng(0)))
+    raw = world.execute(plan)
+    b = np.array([0.01, -0.02, 0.005])
+    seen = observed(raw, b)
+    assert np.allclose(seen.object_positions_m, raw.object_positions_m + b)
+    assert np.allclose(seen.object_start_m, raw.object_start_m + b)
+    assert np.allclose(seen.object_final_m, raw.object_final_m + b)
+    assert np.array_equal(seen.ee_positions_m, raw.ee_positions_m) and np.array_equal(seen.holding, raw.holding)
+    same_pixels = raw.object_pixels is None or np.array_equal(seen.object_pixels, raw.object_pixels)
+    assert same_pixels and seen.object_upright == raw.object_upright
+
+
+def test_rewards_cancel_the_camera_bias_that_the_object_estimate_carries():
+    # the prior replay visits the same plan whatever the object noise; rewards in metres compare the demonstration's
+    # track with the rollout's observations, which carry the same bias, so they do not change with it
+    def rewards(object_noise):
+        cfg = LearnConfig(
+            task="move", explorer="prior", noise_model="none", object_noise_std_m=object_noise, reward_unit="m"
+        )
+        res = run_trial(cfg, 5, robot=FakeWorld())
+        return np.array(res.log[0].rewards), res
+
+    clean, a = rewards(0.0)
+    biased, b = rewards(0.05)
+    assert np.allclose(clean, biased, atol=1e-9) and a.physics_reason == b.physics_reason
 
 
 @pytest.mark.parametrize("task", ["pick", "push", "move"])

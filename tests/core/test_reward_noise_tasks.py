@@ -109,10 +109,11 @@ def test_gaussian_noise_statistics():
 
 def test_tanh_field_range_over_workspace():
     grid = np.stack(
-        np.meshgrid(np.linspace(0.3, 0.7, 9), np.linspace(-0.35, 0.35, 9), np.linspace(0.64, 1.1, 9)), -1
-    ).reshape(-1, 3)
+        np.meshgrid(np.linspace(0.3, 0.68, 9), np.linspace(-0.32, 0.32, 9), np.linspace(0.01, 0.4, 9)), -1
+    ).reshape(-1, 3)  # the simulated world's workspace (table top at z = 0)
     mag = np.linalg.norm(TanhField().eta(grid), axis=1)
     assert 0.035 <= mag.min() <= 0.06 and 0.25 <= mag.max() <= 0.32
+    assert 0.1 <= np.median(mag) <= 0.22  # spread over the range, not saturated at one corner
     demo = make_demo()
     a = TanhField().distort(demo, np.random.default_rng(0)).hand.positions_m
     b = TanhField().distort(demo, np.random.default_rng(99)).hand.positions_m

@@ -307,3 +307,27 @@ def test_without_correct_start_task_rows_start_at_the_prior():
     for row, (_, _, (bounds,), kwargs, _) in zip((g + 1, g + 2), reg.made("optimizers", "probe")[-2:], strict=True):
         assert np.array_equal(kwargs["x0"], ex._prior[row])
         assert np.allclose(bounds.lower, problem.workspace.clip(ex._prior[row] - ex.task_delta_m))
+
+
+def test_the_cvt_is_computed_only_when_the_search_first_explores():
+    world, problem = setup(task="pick", noise=0.1, seed=0)
+    ex = view(problem)
+    ex.tell(world.feedback(ex.ask()))  # the prior replay
+    plan = ex.ask()  # the object-first probe: no region needed yet
+    assert "centroids" not in vars(ex) and np.allclose(plan.positions_m[1], ex.first_probe)
+    fb = world.feedback(plan)
+    missed = Feedback(
+        plan=fb.plan,
+        rewards=fb.rewards,
+        object_error_m=fb.object_error_m,
+        holding=np.zeros(len(plan), bool),
+        object_lost=False,
+        rollout=fb.rollout,
+    )
+    ex.tell(missed)
+    ex.grasp_search.alpha = 1e9  # explore next
+    ex.ask()
+    assert "centroids" in vars(ex) and ex.grasp_search.last_mode == "explore"
+    # the same regions as an eager computation with the same seed
+    again = view(problem)
+    assert np.array_equal(again.centroids, ex.centroids)

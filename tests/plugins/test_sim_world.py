@@ -196,8 +196,8 @@ def test_a_pick_plan_lifts_and_holds_the_cup(world):
     assert res.info["guard_stops"] == []
     ok, why = judge(TaskSpec(kind="pick", goal_m=CUP + np.array([0, 0, 0.15])), res)
     assert ok, why
-    # the pick plan's cost, for the performance targets: ~600 physics steps, reported in simulated seconds too
-    assert 500 < res.sim_steps < 700 and res.duration_s == pytest.approx(res.sim_steps / 240)
+    # the pick plan's cost, for the performance targets: ~500 physics steps, reported in simulated seconds too
+    assert 400 < res.sim_steps < 600 and res.duration_s == pytest.approx(res.sim_steps / 240)
     assert np.allclose(res.object_pixels, world.camera.project(res.object_positions_m))
 
 
@@ -249,6 +249,21 @@ def test_a_release_opens_and_retreats_so_the_cup_stays_placed(world):
     assert res.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.003 + 0.10, abs=0.01)
     ok, why = judge(TaskSpec(kind="move", goal_m=[0.5, 0.2, 0.05]), res)
     assert ok, why
+
+
+def test_the_grasp_goes_on_once_the_fingers_have_stopped():
+    # at most close_s, at least close_min_s: with both at 0.5 s every grasp waits the full 0.5 s (120 steps)
+    with PandaWorld() as quick, PandaWorld(close_min_s=0.5) as full:
+        a, b = run(quick, pick_plan()), run(full, pick_plan())
+        missed_a, missed_b = run(quick, pick_plan((0.5, 0.2))), run(full, pick_plan((0.5, 0.2)))
+    assert a.holding.tolist() == b.holding.tolist() == [False, True, True]
+    assert 40 <= b.sim_steps - a.sim_steps <= 100  # measured 68: the fingers rest on the cup after ~0.22 s
+    assert np.allclose(a.object_positions_m[2], b.object_positions_m[2], atol=0.005)
+    # fingers closing on nothing come to rest at their limit later (measured 24 steps saved: ~0.4 s)
+    assert 0 < missed_b.sim_steps - missed_a.sim_steps < b.sim_steps - a.sim_steps
+    assert not missed_a.holding.any()
+    with pytest.raises(SpecError, match="close_min_s"):
+        PandaWorld(close_min_s=0.6)
 
 
 def test_a_release_row_is_sampled_once_the_cup_has_settled(world):

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# The paper's whole simulation section (noise, compression, exploration, residual; 50 trials per cell), timed
+# per study, into one results database, then one report of the four studies.
+#   bash benchmarks/paper_section.sh [OUT_DIR] [WORKERS]
+# Prints "study seconds" per study and the total. Re-running resumes (finished trials are skipped), so only a run
+# into a fresh OUT_DIR is a measurement.
+set -euo pipefail
+out=${1:-runs/paper}
+workers=${2:-2}
+viewil=${VIEWIL:-.venv/bin/viewil}
+mkdir -p "$out"
+t0=$(date +%s)
+for study in noise compression exploration residual; do
+    start=$(date +%s)
+    "$viewil" campaign run "campaigns/$study.toml" --db "$out/results.db" --workers "$workers" --no-progress \
+        > "$out/$study.log" 2>&1
+    echo "$study $(( $(date +%s) - start )) s"
+done
+echo "total $(( $(date +%s) - t0 )) s"
+"$viewil" report --db "$out/results.db" --out "$out/report" > "$out/report.log" 2>&1
+echo "report: $out/report"
