@@ -1,14 +1,17 @@
 """The learn loop: demonstration -> prior -> noise -> compress -> split -> grasp and task exploration.
 
 ``run_trial(config, seed)`` is a pure function of its arguments (the campaign engine relies on it): every random
-choice draws from generators spawned from ``seed`` in a fixed order — scene, demonstration, noise, object-estimate
-noise, explorer — so variants that differ only in compressor or explorer see the same distorted prior.
+choice draws from generators spawned from ``seed`` in a fixed order — scene, demonstration, noise, camera bias,
+explorer — so variants that differ only in compressor or explorer see the same distorted prior.
 Every executed rollout counts against the budget, the first prior replay included.
 """
 
 from __future__ import annotations
 
+import json
 import time
+import weakref
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
@@ -18,7 +21,7 @@ import numpy as np
 from view_core.config import LearnConfig
 from view_core.errors import ShapeError
 from view_core.interfaces import Compressor, Demonstrator, ExplorationProblem, Explorer, Residual, Robot
-from view_core.model import Demonstration, Feedback, ObjectTrack, Plan, Prior, RolloutResult, Subtask
+from view_core.model import Demonstration, Feedback, ObjectTrack, Plan, Prior, RolloutResult, Scene, Subtask
 from view_core.noise import make_noise
 from view_core.registry import Registry
 from view_core.reward import RewardModel
@@ -159,6 +162,53 @@ def observed(rollout: RolloutResult, bias_m: np.ndarray) -> RolloutResult:
     )
 
 
+class _DemoCache:
+    """The last few demonstrations recorded on each long-lived robot, by (task, robot, seed).
+
+    A campaign worker runs every arm of a study on the same seeds, so the same demonstration (a pure function of the
+    robot, the task and the seed) would otherwise be re-recorded once per variant and noise level (~60 ms each in
+    the simulated world). Keyed weakly by the robot object, so a closed world's entries go with it.
+    """
+
+    def __init__(self, size: int = 32) -> None:
+        self.size = size
+        self._by_robot: weakref.WeakKeyDictionary[Any, OrderedDict[str, tuple[Scene, Demonstration]]]
+        self._by_robot = weakref.WeakKeyDictionary()
+
+    def get(self, robot: Any, key: str) -> tuple[Scene, Demonstration] | None:
+        entries = self._by_robot.get(robot)
+        if entries is None or key not in entries:
+            return None
+        entries.move_to_end(key)
+        return entries[key]
+
+    def put(self, robot: Any, key: str, value: tuple[Scene, Demonstration]) -> None:
+        entries = self._by_robot.setdefault(robot, OrderedDict())
+        entries[key] = value
+        while len(entries) > self.size:
+            entries.popitem(last=False)
+
+
+_DEMOS = _DemoCache()
+
+
+def _demonstration(
+    world: Robot, config: LearnConfig, seed: int, rng_scene: np.random.Generator, rng_demo: np.random.Generator
+) -> tuple[Scene, Demonstration]:
+    """The trial's scene and demonstration, recorded on ``world`` or taken from ``_DEMOS`` (identical either way)."""
+    if not isinstance(world, Demonstrator):
+        raise ShapeError(f"robot {config.robot!r} cannot record demonstrations; learn needs a simulated world")
+    key = json.dumps([config.task, config.robot, config.robot_params, seed], sort_keys=True, default=str)
+    hit = _DEMOS.get(world, key)
+    if hit is not None:
+        return hit
+    scene = world.sample_scene(config.task, rng_scene)
+    world.reset(seed=seed, scene=scene)
+    demo = world.demonstrate(config.task, scene, rng_demo)
+    _DEMOS.put(world, key, (scene, demo))
+    return scene, demo
+
+
 def _full_plan(prefix: list[Plan], sub: Subtask, plan: Plan) -> tuple[Plan, int]:
     """Prepend the solved earlier subtasks to a subtask plan; returns the plan and the row where ``plan`` starts."""
     if not prefix:
@@ -189,11 +239,7 @@ def run_trial(
     world: Robot = robot if robot is not None else registry.create("robots", config.robot, **config.robot_params)
     try:
         world.connect()
-        if not isinstance(world, Demonstrator):
-            raise ShapeError(f"robot {config.robot!r} cannot record demonstrations; learn needs a simulated world")
-        scene = world.sample_scene(config.task, rng_scene)
-        world.reset(seed=seed, scene=scene)
-        demo = world.demonstrate(config.task, scene, rng_demo)
+        scene, demo = _demonstration(world, config, seed, rng_scene, rng_demo)
         prior, _kept, camera_bias = prepare_prior(config, demo, compressor, residual, rng_noise, rng_object)
         subtasks = split_prior(prior)
         camera = world.camera

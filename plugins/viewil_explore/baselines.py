@@ -84,7 +84,7 @@ class UnifiedBO(_OnePlanExplorer):
     rows of minus the object error (``objective="error"``, as the split explorers' task phase) or of the rewards
     (``"reward"``). Done when one rollout holds the object at row g+1 and has every task row (g+1..n-1) under
     ``freeze_m``: the split explorers' success test, so the comparison is about the search, not the criterion
-    (rows before the grasp see a static object, whose error is only the object estimate's).
+    (rows before the grasp see a static object, whose error is ~0: the camera's bias cancels).
 
     optimizer="bo", optimizer_params=None: the plugin and its parameters; None means the split explorers' task
     defaults (``TASK_OPTIMIZER_DEFAULTS``), since the summed reward is dense like theirs. BO's ask cost grows with

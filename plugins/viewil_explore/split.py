@@ -46,11 +46,9 @@ class SplitExplorer(Explorer):
         default prior noise of 0.15 m per axis, for when the start is the prior's point (a box that misses the true
         waypoint can never freeze the row).
       freeze_m=0.025: a task row freezes under this object error, metres. Success is judged at 4 cm from the goal;
-        the error is measured against the demonstration's object estimate, itself off by one offset of ~1 cm per
-        axis, and a placed object shifts 0.25-1.1 cm in the grasp (SIM-NOTES). Where the object rests on the table
-        the offset's vertical part cannot be matched and is an error floor: with 2 cm ~5% of rows (|N(0, 1 cm)| >
-        2 cm) could never freeze, with 2.5 cm ~1%; 2.5 cm of error plus a typical 1-1.5 cm horizontal offset still
-        lands within 4 cm.
+        the error compares the object as the camera saw it in the demonstration and in the rollout (a bias the two
+        share cancels), and a placed object shifts 0.25-1.1 cm in the grasp (SIM-NOTES), so 2.5 cm leaves room for
+        both while rows that only touch the table (a push held ~0.5 cm above it, a place) can still get under it.
       task_objective="error": what each task optimizer maximises: minus its row's object error in metres, the
         quantity ``freeze_m`` judges; or "reward", the row's reward (the paper: pixels). With one fixed camera the
         pixel reward cannot see an error along the camera's line of sight, so a carried row off in depth can never
@@ -67,6 +65,13 @@ class SplitExplorer(Explorer):
         deprojection error (~1 cm), and a top-down grasp succeeds within a slab ~6 x 2-3 x 9 cm around the cup
         (SIM-NOTES: sampling around an object estimate accurate to ~1 cm finds the grasp in <= 3 rollouts). Not in
         the paper, whose search reaches the object's corner of B only after the distance rule has spread over B.
+      direct_approach=True: rows strictly between the start and the grasp (approach points SQUISH-E keeps when the
+        prior's path to the grasp bends, as under the tanh field) are held at the start in every plan, so the robot
+        reaches each grasp candidate from the start its own way (pre-grasp above it, vertical descent), as it does
+        when the prior has no approach point. Those rows are never searched and carry the prior's noise; one that
+        lands beside the object at its height knocks it before the grasp (residual study, tanh field, pick: 3 of
+        50 corrected priors then never grasped in 100 rollouts). The paper: "the approach used to reach the object
+        is less important as long as the grasp is successful".
       regrasp_after=3: consecutive task rollouts without the object held at row g+1 after which the grasp is
         rejected and the grasp search resumes (0 never resumes it). One drop can come from a task optimizer's wild
         ask; three in a row mean the grasp itself is marginal (seen in the simulated world: a rim pinch that held
@@ -89,6 +94,7 @@ class SplitExplorer(Explorer):
         regrasp_after: int = 3,
         correct_start: bool = True,
         object_first: bool = True,
+        direct_approach: bool = True,
     ) -> None:
         if not isinstance(problem, ExplorationProblem):
             got = type(problem).__name__
@@ -121,6 +127,9 @@ class SplitExplorer(Explorer):
         sub = problem.subtask
         self._g = int(sub.grasp_index)
         self._prior = prior_positions(problem)
+        self.direct_approach = bool(direct_approach)
+        if self.direct_approach:
+            self._prior[1 : self._g] = self._prior[0]
         self.box: Box = grasp_box(
             sub.prior.hand.positions_m[self._g],
             sub.object_grasp_m,

@@ -22,7 +22,7 @@ class ViewExplorer(SplitExplorer):
     """VIEW: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
 
     delta_m, object_margin_m, task_optimizer, task_optimizer_params, task_delta_m, freeze_m, task_objective,
-    regrasp_after, correct_start, object_first: see ``SplitExplorer``.
+    regrasp_after, correct_start, object_first, direct_approach: see ``SplitExplorer``.
     The others (defaults and why):
       n_regions=100: CVT centroids in B (the reference code's 100 cells): ~5 cm apart in a 25 cm box, so every
         place a cup could be is within a local box's reach of some centroid.
@@ -76,6 +76,7 @@ class ViewExplorer(SplitExplorer):
         correct_start: bool = True,
         task_objective: str = "error",
         object_first: bool = True,
+        direct_approach: bool = True,
     ) -> None:
         super().__init__(
             problem,
@@ -91,6 +92,7 @@ class ViewExplorer(SplitExplorer):
             correct_start=correct_start,
             task_objective=task_objective,
             object_first=object_first,
+            direct_approach=direct_approach,
         )
         owner = "ViewExplorer"
         self.n_regions = check_int(owner, "n_regions", n_regions, low=1)
@@ -163,6 +165,7 @@ class SplitBOExplorer(SplitExplorer):
         correct_start: bool = True,
         task_objective: str = "error",
         object_first: bool = True,
+        direct_approach: bool = True,
     ) -> None:
         super().__init__(
             problem,
@@ -178,6 +181,7 @@ class SplitBOExplorer(SplitExplorer):
             correct_start=correct_start,
             task_objective=task_objective,
             object_first=object_first,
+            direct_approach=direct_approach,
         )
         self.grasp_optimizer = grasp_optimizer
         self.grasp_optimizer_params = dict(grasp_optimizer_params or {})

@@ -69,8 +69,8 @@ class WhirlExplorer(Explorer):
       min_std_m=0.005: floor of the VAEs' per-coordinate std (decoder noise and standardisation), metres: ten
         elites that agree must not freeze the search; 5 mm per coordinate is ~9 mm per waypoint, well inside
         freeze_m.
-      freeze_m=0.02: the object-error threshold of the done test, the VIEW explorer's task freeze (success is
-        judged at 4 cm; the object estimate itself is off by 1-2 cm).
+      freeze_m=0.025: the object-error threshold of the done test, the VIEW explorer's task freeze (success is
+        judged at 4 cm), so the two stop on the same criterion.
     """
 
     def __init__(
@@ -89,7 +89,7 @@ class WhirlExplorer(Explorer):
         lr: float = 0.01,
         init_std_m: float = 0.1,
         min_std_m: float = 0.005,
-        freeze_m: float = 0.02,
+        freeze_m: float = 0.025,
     ) -> None:
         owner = type(self).__name__
         if not isinstance(problem, ExplorationProblem):

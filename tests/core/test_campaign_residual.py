@@ -100,3 +100,16 @@ def test_training_pairs_use_solved_rows_after_the_start():
     np.testing.assert_array_equal(priors, np.array(p[1:], dtype=float))
     np.testing.assert_array_equal(solved, np.array(s[1:], dtype=float))
     assert counts == {"trials": 4, "solved": 2, "used": 1, "mismatched_rows": 1}
+
+
+def test_training_pairs_skip_rows_the_solution_holds_at_the_start():
+    wps = {
+        "prior_waypoints_m": [[0, 0, 0.3], [0.2, 0.1, 0.2], [0.5, 0, 0.1], [0.5, 0, 0.3]],
+        # the approach row (1) was held at the start by a direct approach: it says nothing about the correction
+        "solution_waypoints_m": [[0, 0, 0.3], [0, 0, 0.3], [0.48, 0.01, 0.07], [0.48, 0.01, 0.22]],
+    }
+    row = {"status": "done", "success": 1, "waypoints_json": json.dumps(wps), "key": "k"}
+    priors, solved, counts = training_pairs([row])
+    np.testing.assert_array_equal(priors, np.array(wps["prior_waypoints_m"][2:], dtype=float))
+    np.testing.assert_array_equal(solved, np.array(wps["solution_waypoints_m"][2:], dtype=float))
+    assert counts["used"] == 1

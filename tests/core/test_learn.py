@@ -99,6 +99,29 @@ def test_rewards_cancel_the_camera_bias_that_the_object_estimate_carries():
     assert np.allclose(clean, biased, atol=1e-9) and a.physics_reason == b.physics_reason
 
 
+class CountingWorld(FakeWorld):
+    def __init__(self):
+        super().__init__()
+        self.demos = 0
+
+    def demonstrate(self, task, scene, rng):
+        self.demos += 1
+        return super().demonstrate(task, scene, rng)
+
+
+def test_a_long_lived_robot_records_each_demonstration_once_and_results_do_not_change():
+    world = CountingWorld()
+    cfgs = [LearnConfig(task="move", noise_std_m=s, explorer=e) for s in (0.05, 0.1) for e in ("view", "prior")]
+    cached = [run_trial(c, 4, robot=world).summary() for c in cfgs]
+    assert world.demos == 1  # four variants of one (task, seed): one recording
+    fresh = [run_trial(c, 4, robot=FakeWorld()).summary() for c in cfgs]  # a new world records its own
+    strip = [{k: v for k, v in r.items() if k != "wall_s"} for r in (*cached, *fresh)]
+    assert strip[:4] == strip[4:]
+    run_trial(cfgs[0], 5, robot=world)
+    run_trial(LearnConfig(task="pick"), 4, robot=world)
+    assert world.demos == 3  # another seed, another task: recorded
+
+
 @pytest.mark.parametrize("task", ["pick", "push", "move"])
 def test_view_learns_each_task_in_the_fake_world(task):
     cfg = LearnConfig(task=task, noise_std_m=0.05)

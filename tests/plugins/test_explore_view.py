@@ -1,4 +1,5 @@
 import inspect
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -9,7 +10,8 @@ from viewil_explore.split import SplitExplorer
 from viewil_explore.view import SplitBOExplorer, ViewExplorer
 
 from view_core.errors import AskTellOrderError, PluginInterfaceError, SpecError
-from view_core.model import Feedback, Plan
+from view_core.interfaces import ExplorationProblem
+from view_core.model import Feedback, Plan, Trajectory
 from view_core.registry import Registry
 
 CUP = np.array([0.45, 0.05, 0.675])
@@ -331,3 +333,29 @@ def test_the_cvt_is_computed_only_when_the_search_first_explores():
     # the same regions as an eager computation with the same seed
     again = view(problem)
     assert np.array_equal(again.centroids, ex.centroids)
+
+
+def test_approach_rows_before_the_grasp_are_held_at_the_start():
+    _, problem = setup(task="pick", noise=0.1, seed=0)
+    g = problem.subtask.grasp_index
+    # give the prior an approach point between the start and the grasp (as SQUISH-E keeps under the tanh field)
+    hand = problem.subtask.prior.hand
+    pos = np.insert(hand.positions_m, g, hand.positions_m[g] + [0.01, 0.02, 0.015], axis=0)
+    assert pos.shape[0] == len(hand) + 1
+    traj = Trajectory(
+        times_s=np.insert(hand.times_s, g, hand.times_s[g] - 1e-3),
+        positions_m=pos,
+        contact=np.insert(hand.contact, g, False),
+        gripper=np.insert(hand.gripper, g, 0.0),
+    )
+    obj = problem.subtask.prior.obj
+    track = replace(obj, times_s=traj.times_s, positions_m=np.insert(obj.positions_m, g, obj.positions_m[g], axis=0))
+    pixels = None if obj.pixels is None else np.insert(obj.pixels, g, obj.pixels[g], axis=0)
+    track = replace(track, pixels=pixels)
+    sub = replace(problem.subtask, prior=replace(problem.subtask.prior, hand=traj, obj=track), grasp_index=g + 1)
+    prob = ExplorationProblem(subtask=sub, workspace=problem.workspace, reward_unit=problem.reward_unit)
+    direct = view(prob).ask()
+    assert np.allclose(direct.positions_m[g], direct.positions_m[0])  # the approach row sits at the start
+    assert np.allclose(direct.positions_m[g + 1], prob.workspace.clip(pos[g + 1]))  # the grasp is the prior's
+    kept = view(prob, direct_approach=False).ask()
+    assert np.allclose(kept.positions_m[g], prob.workspace.clip(pos[g]))

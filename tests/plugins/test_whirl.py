@@ -190,12 +190,12 @@ def test_first_ask_is_the_prior_and_a_solved_prior_is_done_at_once():
 def test_done_needs_the_object_held_at_g_plus_1_and_every_later_row_under_freeze():
     world = FakeWorld("move", noise_m=0.04, seed=0)
     held = np.array([False, True, True, True])
-    ok = np.array([0.03, 0.0, 0.019, 0.019])  # row 0 is before the grasp: its error is the estimate's, not judged
+    ok = np.array([0.03, 0.0, 0.024, 0.024])  # row 0 is before the grasp: its error is the estimate's, not judged
     cases = [
         (held, ok, False, True),
         (np.zeros(4, dtype=bool), ok, False, False),  # not held
         (held, ok, True, False),  # held but the object was lost
-        (held, np.array([0.0, 0.0, 0.019, 0.021]), False, False),  # the last row is off
+        (held, np.array([0.0, 0.0, 0.024, 0.026]), False, False),  # the last row is off (freeze_m 0.025)
     ]
     for holding, err, lost, done in cases:
         ex = whirl(world, **FAST)

@@ -2,7 +2,8 @@
 
 The paper's dataset is pairs (xi^h, xi^*) of an extracted prior and the trajectory exploration converged to, from
 previously solved tasks. Here: every training trial that succeeded, its compressed prior's waypoints after the start
-(the start is the robot's own home and is never distorted) paired row for row with its solution's. A trial whose
+(the start is the robot's own home and is never distorted) paired row for row with its solution's, except rows the
+solution holds at the start (an approach point the explorer skipped and never searched). A trial whose
 solution has a different number of rows than its prior (a multi-object split) is left out and counted.
 
 The model file's name carries a digest of the training set, so a changed training set gives a new file and new
@@ -43,8 +44,11 @@ def training_pairs(rows: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, 
         if solution is None or prior is None or len(prior) != len(solution):
             counts["mismatched_rows"] += 1
             continue
-        priors.append(np.asarray(prior, dtype=np.float64)[1:])
-        solved.append(np.asarray(solution, dtype=np.float64)[1:])
+        p, q = np.asarray(prior, dtype=np.float64), np.asarray(solution, dtype=np.float64)
+        # rows the explorer held at the start (a direct approach to the grasp) were never searched: no correction
+        moved = ~np.all(np.abs(q[1:] - q[0]) <= 1e-9, axis=1)
+        priors.append(p[1:][moved])
+        solved.append(q[1:][moved])
         counts["used"] += 1
     if not priors:
         return np.zeros((0, 3)), np.zeros((0, 3)), counts
