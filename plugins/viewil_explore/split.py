@@ -297,9 +297,10 @@ class SplitExplorer(Explorer):
         for j, row in enumerate(task_rows):
             if row < m and feedback.object_error_m[row] < self.freeze_m:
                 continue
-            h = int(np.flatnonzero(held[: min(row, m - 1) + 1])[-1]) if held[: min(row, m - 1) + 1].any() else -1
-            if h < 0:
+            held_so_far = np.flatnonzero(held[: min(row, m - 1) + 1])
+            if held_so_far.size == 0:
                 continue
+            h = int(held_so_far[-1])
             x0[j] = self.problem.workspace.clip(demo[row] - (obj[h] - hand[h]))
         return x0
 
