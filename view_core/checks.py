@@ -14,7 +14,7 @@ import numpy as np
 from view_core.errors import SpecError
 from view_core.interfaces import Seed
 
-__all__ = ["check_int", "check_real", "seed_sequence"]
+__all__ = ["check_bool", "check_int", "check_real", "seed_sequence"]
 
 
 def seed_sequence(seed: Seed, *, owner: str = "") -> np.random.SeedSequence:
@@ -62,3 +62,10 @@ def check_int(owner: str, name: str, value: Any, *, low: int, high: int | None =
         span = f">= {low}" if high is None else f"in [{low}, {high}]"
         raise SpecError(f"{owner}.{name}: expected an int {span}, got {value!r}", key=name)
     return int(value)
+
+
+def check_bool(owner: str, name: str, value: Any) -> bool:
+    """``value`` as a bool; SpecError naming the field otherwise (``bool("false")`` would silently be True)."""
+    if not isinstance(value, bool | np.bool_):
+        raise SpecError(f"{owner}.{name}: expected true or false, got {value!r}", key=name)
+    return bool(value)

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from view_core.checks import check_int, check_real, seed_sequence
+from view_core.checks import check_bool, check_int, check_real, seed_sequence
 from view_core.errors import AskTellOrderError
 
-__all__ = ["OrderGuard", "check_int", "check_real", "int_seed", "seed_sequence"]
+__all__ = ["OrderGuard", "check_bool", "check_int", "check_real", "int_seed", "seed_sequence"]
 
 
 def int_seed(seq: np.random.SeedSequence) -> int:

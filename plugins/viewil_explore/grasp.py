@@ -68,8 +68,8 @@ class CVTGraspSearch:
     centroids: (M, 3), or a zero-argument function returning them, called at the first exploration (k-means
     costs ~45 ms, and a search that the first candidate ends never needs it). origin_m: (3,) the prior's grasp
     point with reward ``origin_reward`` (R_0). first_m: (3,) or None, a point proposed before anything else (the
-    object's grasp estimate, see ``SplitExplorer.object_first``),
-    which then joins the visited set like an explored centroid.
+    object's grasp estimate, see ``SplitExplorer.object_first``), which then joins the visited set like an explored
+    centroid.
     """
 
     def __init__(

@@ -18,7 +18,7 @@ from view_core.errors import AskTellOrderError, ShapeError, SpecError
 from view_core.interfaces import ExplorationProblem, Explorer, Optimizer, Seed
 from view_core.model import Box, Feedback, Plan
 from view_core.registry import Registry
-from viewil_explore._common import OrderGuard, check_real, seed_sequence
+from viewil_explore._common import OrderGuard, check_bool, check_real, seed_sequence
 from viewil_explore.plans import prior_positions, rows_plan, same_plan
 from viewil_explore.regions import grasp_box
 from viewil_explore.task import TaskSearch
@@ -117,8 +117,8 @@ class SplitExplorer(Explorer):
         if isinstance(regrasp_after, bool) or not isinstance(regrasp_after, int) or regrasp_after < 0:
             raise SpecError(f"{owner}.regrasp_after: expected an int >= 0, got {regrasp_after!r}", key="regrasp_after")
         self.regrasp_after = regrasp_after
-        self.correct_start = bool(correct_start)
-        self.object_first = bool(object_first)
+        self.correct_start = check_bool(owner, "correct_start", correct_start)
+        self.object_first = check_bool(owner, "object_first", object_first)
         self._drops = 0
         self._r0: float | None = None
         self.task_optimizer_params = dict(
@@ -127,7 +127,7 @@ class SplitExplorer(Explorer):
         sub = problem.subtask
         self._g = int(sub.grasp_index)
         self._prior = prior_positions(problem)
-        self.direct_approach = bool(direct_approach)
+        self.direct_approach = check_bool(owner, "direct_approach", direct_approach)
         if self.direct_approach:
             self._prior[1 : self._g] = self._prior[0]
         self.box: Box = grasp_box(
@@ -291,8 +291,6 @@ class SplitExplorer(Explorer):
         demo = np.asarray(self.problem.subtask.prior.obj.positions_m)
         held = np.asarray(feedback.holding, dtype=bool) & (not feedback.object_lost)
         m = len(feedback.plan)
-        if not held.any():
-            return prior_x.copy()
         x0 = prior_x.copy()
         for j, row in enumerate(task_rows):
             if row < m and feedback.object_error_m[row] < self.freeze_m:

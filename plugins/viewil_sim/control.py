@@ -108,10 +108,6 @@ class Driver:
             if done >= n_min and still >= 2:
                 return
 
-    def hold_still(self, seconds: float) -> None:
-        """Step with the current joint targets unchanged (after a guarded stop froze the arm)."""
-        self.step(round(seconds / TIME_STEP_S))
-
     def descend(self, start: np.ndarray, end: np.ndarray, *, body: int, guard_n: float) -> bool:
         """A guarded straight descent: stop (freeze the arm) as soon as the robot-``body`` contact normal force
         exceeds ``guard_n``, checked every step while moving and for a few blocks after. True if it stopped early.

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from view_core.checks import check_int, check_real, seed_sequence
+from view_core.checks import check_bool, check_int, check_real, seed_sequence
 from view_core.errors import SpecError
 
 
@@ -37,3 +37,10 @@ def test_seed_sequence_copies_and_rejects():
     assert np.array_equal(seed_sequence(5).generate_state(2), np.random.SeedSequence(5).generate_state(2))
     with pytest.raises(SpecError, match=r"Whirl\.seed: expected a non-negative int"):
         seed_sequence(-1, owner="Whirl")
+
+
+def test_check_bool_takes_bools_and_names_anything_else():
+    assert check_bool("X", "flag", True) is True and check_bool("X", "flag", np.bool_(False)) is False
+    for bad in ("false", 0, 1, None):
+        with pytest.raises(SpecError, match=r"X\.flag: expected true or false"):
+            check_bool("X", "flag", bad)

@@ -179,6 +179,9 @@ def test_bad_parameters_are_reported():
         ViewExplorer(problem, registry=Registry(), seed=0, epsilon_m=0.0)
     with pytest.raises(SpecError, match="local_objective"):
         ViewExplorer(problem, registry=Registry(), seed=0, local_objective="best")
+    for flag in ("object_first", "direct_approach", "correct_start"):
+        with pytest.raises(SpecError, match=rf"ViewExplorer\.{flag}: expected true or false, got 'false'"):
+            ViewExplorer(problem, registry=Registry(), seed=0, **{flag: "false"})
     with pytest.raises(PluginInterfaceError, match="bad parameters"):
         Registry().create("explorers", "view", problem, registry=Registry(), seed=0, bogus=1)
     assert isinstance(Registry().create("explorers", "ours-bo", problem, registry=Registry(), seed=0), SplitBOExplorer)
@@ -186,10 +189,11 @@ def test_bad_parameters_are_reported():
 
 def test_split_explorers_share_their_split_defaults():
     base = inspect.signature(SplitExplorer).parameters
-    shared = ("delta_m", "object_margin_m", "task_optimizer", "task_optimizer_params", "task_delta_m", "freeze_m")
+    shared = [n for n in base if n not in ("self", "problem", "registry", "seed")]
+    assert {"object_first", "direct_approach", "correct_start", "regrasp_after", "freeze_m"} <= set(shared)
     for cls in (ViewExplorer, SplitBOExplorer):
         params = inspect.signature(cls).parameters
-        for name in (*shared, "task_objective"):
+        for name in shared:  # every SplitExplorer parameter, with the same default
             assert params[name].default == base[name].default, (cls.__name__, name)
 
 
