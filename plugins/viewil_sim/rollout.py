@@ -11,7 +11,9 @@ While the fingers hold the cup, no target takes the hand lower than where the cu
 ``carry_clearance_m`` (the grasp's hand height minus how far the cup then stood above its resting height, plus the
 clearance): a compliant arm would stop there too, pressing a held cup into the table only squeezes it out of the
 fingers, and dragging it over the table tips it. So a noisy waypoint below the table carries the cup just over the
-table top, and a release there sets it down.
+table top, and a release there sets it down. Leaving a grasp whose hand stands below that floor (the cup still on the
+table, often pressed into it by the palm on its rim), the hand first rises straight to the floor: dragged while
+pressed, the cup's base friction swings it about the pinch axis and tips it.
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
 gripper action (for a release, after the retreat and the settle: a cup that tips once the fingers leave it, even
 slowly, must show in the sample, or an explorer would accept a placement that then falls over): hand position, cup
@@ -76,6 +78,13 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
                 rise = float(stage.cup_state().position_m[2]) - cfg.cup_rest_z_m
                 carry_floor_z = float(here[2]) - max(0.0, rise) + cfg.carry_clearance_m
             else:
+                if arm.closed and here[2] < carry_floor_z:
+                    # leave the table straight up before moving on: a cup dragged while the grasp still presses it
+                    # down swings about the pinch axis
+                    up = here.copy()
+                    up[2] = carry_floor_z
+                    drv.move(here, up)
+                    here = up
                 drv.move(here, target)
                 here = target
                 if opens:

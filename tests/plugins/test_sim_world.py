@@ -293,6 +293,37 @@ def test_a_held_cup_is_carried_clear_of_the_table(clearance):
     assert np.allclose(res.object_positions_m[2, :2], [0.5, 0.15], atol=0.02)
 
 
+def test_leaving_a_grasp_that_presses_the_cup_down_lifts_it_before_carrying_it(world):
+    # a grasp aimed below the cup's centre: the guard stops the hand with the palm on the rim, pressing the cup into
+    # the table with tens of newtons; dragged sideways like that, its base friction swings it about the pinch axis
+    # (in 6 of 750 push trials it tipped past 20 degrees). The next row is beside it, below the carry floor.
+    cup = np.array([0.462, -0.110, 0.05])
+    plan = Plan(
+        positions_m=[[0.385, -0.11, 0.379], [0.456, -0.099, 0.043], [0.599, -0.059, 0.067]],
+        gripper=[0, 1, 1],
+        index=[0, 1, 2],
+    )
+    world.reset(scene=Scene(object_position_m=cup))
+    stage = world._stage
+    pressed_while_carried = []
+
+    def watch():
+        hand_x = stage.arm.ee_position()[0]
+        if stage.arm.closed and hand_x > 0.46:  # on the way to the last row
+            table = stage.client.getContactPoints(bodyA=stage.cup, bodyB=stage.table)
+            pressed_while_carried.append(sum(p[9] for p in table))
+
+    stage.driver.frame_every, stage.driver.on_frame = 1, watch
+    try:
+        res = world.execute(plan)
+    finally:
+        stage.driver.on_frame = None
+    assert res.info["guard_stops"] == [1]
+    assert pressed_while_carried and max(pressed_while_carried) == 0.0  # lifted clear before it moved sideways
+    assert res.holding[2] and res.object_upright
+    assert res.object_positions_m[2, 2] - res.object_start_m[2] > 0.002
+
+
 def test_render_gives_frames_at_the_render_rate():
     with PandaWorld(image_width_px=64, image_height_px=48, render_hz=10.0) as w:
         w.reset()
