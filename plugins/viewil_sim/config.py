@@ -42,7 +42,7 @@ class SimConfig:
       settle_s: the hand holds still this long after a release's retreat and after the last waypoint.
       carry_clearance_m: a held cup is carried at least this far above the table (the carry floor, see
         ``viewil_sim.rollout``); pressed onto the table while dragged, its base friction swings it about the pinch
-        axis and tips it.
+        axis and tips it, so leaving a grasp below that floor the hand first rises straight to it.
       hold_force_n: least normal force on *each* finger for a two-finger pinch to count as holding.
     Cup (a cylinder, since pybullet_data's mug does not fit the 8 cm gripper) and table:
       cup_radius_m: 0.025, a 5 cm espresso/tea cup. A grasp succeeds only while neither open finger lands on the rim,
