@@ -17,22 +17,37 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from view_core.config import LearnConfig
-from view_core.learn import run_trial
+from view_core.interfaces import Robot
+from view_core.learn import DemoCache, TrialResult, run_trial
+from view_core.registry import Registry
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # before any plugin imports torch
 
-_WORLD: Any = None
+
+class _Session:
+    """What one worker process keeps across its trials: its registry, its simulated world (created at the first
+    trial) and the demonstrations recorded on that world."""
+
+    def __init__(self) -> None:
+        self.registry = Registry()
+        self.world: Robot | None = None
+        self.demos = DemoCache()
+
+    def run(self, cfg: LearnConfig, seed: int) -> TrialResult:
+        if self.world is None:
+            self.world = self.registry.create("robots", cfg.robot, **cfg.robot_params)
+            self.world.connect()
+        return run_trial(cfg, seed, registry=self.registry, robot=self.world, demos=self.demos)
+
+
+_SESSION: _Session | None = None  # this worker process's
 
 
 def _trial(args: tuple[dict[str, Any], int]) -> dict[str, Any]:
-    global _WORLD
-    cfg = LearnConfig(**args[0])
-    if _WORLD is None:  # one simulated world per worker process, reused across its trials
-        from view_core.registry import Registry
-
-        _WORLD = Registry().create("robots", cfg.robot, **cfg.robot_params)
-        _WORLD.connect()
-    res = run_trial(cfg, args[1], robot=_WORLD)
+    global _SESSION
+    if _SESSION is None:
+        _SESSION = _Session()
+    res = _SESSION.run(LearnConfig(**args[0]), args[1])
     return res.summary() | {"rollout_ms": [r.wall_s * 1000 for r in res.log]}
 
 

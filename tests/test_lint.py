@@ -28,7 +28,7 @@ def test_ruff_format():
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-def test_mypy_core():
+def test_mypy_core_and_plugins():
     res = run(tool("mypy"))
     assert res.returncode == 0, res.stdout + res.stderr
 

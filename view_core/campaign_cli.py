@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 
 __all__ = ["add_parsers"]
 
@@ -32,20 +32,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from view_core.campaign.driver import LineProgress
     from view_core.campaign.runner import ray_temp_dir
     from view_core.campaign.spec import check_plugins
-    from view_core.campaign.worker import DEFAULT_TRIAL_FN
     from view_core.registry import Registry
 
     registry = Registry()
     spec = load_spec(args.spec)
-    # the real trial function creates these plugins: check their names (and parameters) before anything runs
-    check_plugins(spec, registry, load=args.trial_fn == DEFAULT_TRIAL_FN)
+    # every plugin the trials create: loaded and its parameter values validated before anything runs
+    check_plugins(spec, registry)
     if args.trials is not None:
         spec = spec.with_trials(args.trials)
     db = Path(args.db) if args.db else default_db_path(spec)
     robot_factory = None if args.robot_factory == "none" else args.robot_factory
     if args.backend == "serial":
         if args.address:
-            raise SpecError("--address needs --backend ray", key="address")
+            raise ConfigError("--address needs --backend ray", key="address")
         backend: Any = SerialBackend(trial_fn=args.trial_fn, robot_factory=robot_factory)
     else:
         backend = RayBackend(
@@ -82,9 +81,9 @@ def _status_data(db: Path, campaign: str | None = None) -> list[dict[str, Any]]:
         counts = {"done": 0, "failed": 0}
         per_stage: dict[str, dict[str, int]] = {}
         for t in data.trials:
-            counts[t["status"]] += 1
-            st = per_stage.setdefault(t["stage"], {"done": 0, "failed": 0})
-            st[t["status"]] += 1
+            counts[t.status] += 1
+            st = per_stage.setdefault(t.stage, {"done": 0, "failed": 0})
+            st[t.status] += 1
         expected = data.expected
         stages = {
             stage: {
@@ -103,7 +102,7 @@ def _status_data(db: Path, campaign: str | None = None) -> list[dict[str, Any]]:
                 **counts,
                 "remaining": sum(s["remaining"] for s in stages.values()),
                 "stages": stages,
-                "running": any(r["finished_at"] is None for r in data.runs[-1:]),
+                "running": any(r.finished_at is None for r in data.runs[-1:]),
                 "cells": [s.to_dict() for s in data.summaries],
             }
         )

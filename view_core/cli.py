@@ -21,29 +21,6 @@ def _json_line(obj: Any) -> None:
     sys.stdout.flush()
 
 
-def _cmd_plugins(args: argparse.Namespace) -> int:
-    from view_core.registry import Registry
-
-    report = Registry().report()
-    if args.json:
-        _json_line(report)
-        return 0
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title="viewil plugins")
-    table.add_column("group")
-    table.add_column("plugins")
-    for family, names in report["plugins"].items():
-        table.add_row(f"viewil.{family}", ", ".join(names) or "-")
-    console = Console()
-    console.print(table)
-    for family, broken in report["broken"].items():
-        for name, err in broken.items():
-            console.print(f"[red]broken[/red] viewil.{family}:{name}: {err}", markup=True, highlight=False)
-    return 0
-
-
 def _cmd_learn(args: argparse.Namespace) -> int:
     from view_core.config import LearnConfig
     from view_core.learn import RolloutRecord, run_trial
@@ -100,11 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="viewil", description="VIEW: visual imitation learning with waypoints")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    plugins = sub.add_parser("plugins", help="list registered plugins")
-    psub = plugins.add_subparsers(dest="plugins_command", required=True)
-    plist = psub.add_parser("list", help="group -> names, and broken plugins with their error")
-    plist.add_argument("--json", action="store_true")
-    plist.set_defaults(func=_cmd_plugins)
+    from view_core.plugins_cli import add_parser as add_plugins_parser
+
+    add_plugins_parser(sub)
 
     learn = sub.add_parser("learn", help="learn one task from one simulated demonstration")
     learn.add_argument("--task", choices=["pick", "push", "move"], required=True)

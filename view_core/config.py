@@ -8,6 +8,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from view_core.model import RewardUnit
+
 __all__ = ["LearnConfig"]
 
 
@@ -38,7 +40,7 @@ class LearnConfig(BaseModel):
     residual: str | None = Field(None, description="residual plugin name; needs residual_path")
     residual_path: str | None = None
     budget: int = Field(100, ge=1, description="rollouts in total, the first prior replay included")
-    reward_unit: Literal["px", "m"] = "px"
+    reward_unit: RewardUnit = "px"
 
     def digest(self) -> str:
         """A stable short hash of the configuration (for the results database)."""

@@ -1,9 +1,12 @@
-"""The project's exceptions.
+"""The project's exceptions, in one place.
 
-Each also subclasses the built-in a caller would naturally catch, and carries the data needed to act on it.
+Each also subclasses the built-in a caller would naturally catch, and carries the data needed to act on it:
+a configuration error names its file and key, a plugin error its group and name, a model-file error its path.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 __all__ = [
     "ViewilError",
@@ -12,12 +15,13 @@ __all__ = [
     "PluginLoadError",
     "PluginInterfaceError",
     "DuplicatePluginError",
+    "PluginContractError",
     "AskTellOrderError",
     "ShapeError",
-    "SpecError",
+    "ConfigError",
+    "NotFittedError",
+    "ModelFileError",
     "RobotNotConnectedError",
-    "RobotTimeoutError",
-    "RobotFaultError",
 ]
 
 
@@ -51,16 +55,22 @@ class DuplicatePluginError(PluginError):
     """Two distributions register the same name in one group."""
 
 
+class PluginContractError(ViewilError, TypeError):
+    """A plugin broke its group's contract at run time (returned the wrong type or shape, skipped the base's
+    ``__init__``); ``view_core.testing`` reports these per rule.
+    """
+
+
 class AskTellOrderError(ViewilError, RuntimeError):
-    """ask()/tell() called out of order (tell without a pending ask, or ask twice)."""
+    """ask()/tell() called out of order (tell without a pending ask, ask twice, ask after done)."""
 
 
 class ShapeError(ViewilError, ValueError):
     """An array has the wrong shape, dtype or values; the message says expected vs. actual."""
 
 
-class SpecError(ViewilError, ValueError):
-    """A configuration or campaign spec is invalid; names the file and key."""
+class ConfigError(ViewilError, ValueError):
+    """A configuration value, plugin parameter or campaign spec is invalid; names the file (``source``) and key."""
 
     def __init__(self, message: str, *, source: str | None = None, key: str | None = None) -> None:
         super().__init__(message)
@@ -68,13 +78,17 @@ class SpecError(ViewilError, ValueError):
         self.key = key
 
 
+class NotFittedError(ViewilError, RuntimeError):
+    """A learned component (a residual) was used before ``fit`` or ``load``."""
+
+
+class ModelFileError(ViewilError, ValueError):
+    """A model file exists but cannot be read as one; carries the file's ``path``."""
+
+    def __init__(self, message: str, *, path: str | Path) -> None:
+        super().__init__(message)
+        self.path = Path(path)
+
+
 class RobotNotConnectedError(ViewilError, RuntimeError):
     """A robot was used before connect() (or after close())."""
-
-
-class RobotTimeoutError(ViewilError, TimeoutError):
-    """A robot did not answer in time."""
-
-
-class RobotFaultError(ViewilError, ConnectionError):
-    """A robot reported a fault (protective stop, lost link, ...)."""

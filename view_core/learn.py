@@ -4,6 +4,10 @@
 choice draws from generators spawned from ``seed`` in a fixed order — scene, demonstration, noise, camera bias,
 explorer — so variants that differ only in compressor or explorer see the same distorted prior.
 Every executed rollout counts against the budget, the first prior replay included.
+
+A long-lived caller (a campaign worker, a benchmark process) that runs many trials on one robot owns a ``DemoCache``
+and passes it as ``run_trial(..., demos=cache)``: each (task, robot, seed) demonstration is then recorded once, not
+once per variant. Without one, ``run_trial`` records its demonstration itself; the result is the same either way.
 """
 
 from __future__ import annotations
@@ -12,23 +16,25 @@ import json
 import time
 import weakref
 from collections import OrderedDict
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from collections.abc import Callable, Mapping
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from typing import Any, get_args
 
 import numpy as np
 
 from view_core.config import LearnConfig
-from view_core.errors import ShapeError
+from view_core.errors import ConfigError, PluginContractError, ShapeError
 from view_core.interfaces import Compressor, Demonstrator, ExplorationProblem, Explorer, Residual, Robot
-from view_core.model import Demonstration, Feedback, ObjectTrack, Plan, Prior, RolloutResult, Scene, Subtask
+from view_core.model import Demonstration, Feedback, ObjectTrack, Phase, Plan, Prior, RolloutResult, Scene, Subtask
 from view_core.noise import make_noise
 from view_core.registry import Registry
 from view_core.reward import RewardModel
 from view_core.split import split_prior
 from view_core.tasks import judge
 
-__all__ = ["RolloutRecord", "TrialResult", "load_plugins", "observed", "prepare_prior", "run_trial"]
+__all__ = ["DemoCache", "RolloutRecord", "TrialResult", "load_plugins", "observed", "prepare_prior", "run_trial"]
+
+PHASES: tuple[str, ...] = get_args(Phase)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,7 +47,7 @@ class RolloutRecord:
 
     index: int
     subtask: int
-    phase: str
+    phase: Phase
     rewards: list[float]
     score: float
     positions_m: list[list[float]]
@@ -50,6 +56,14 @@ class RolloutRecord:
     object_lost: bool
     sim_steps: int
     wall_s: float
+
+    def __post_init__(self) -> None:
+        if self.phase not in PHASES:
+            raise ShapeError(f"RolloutRecord.phase: expected one of {', '.join(PHASES)}, got {self.phase!r}")
+
+
+def _missing_fields(cls: type, data: Mapping[str, Any]) -> list[str]:
+    return [f.name for f in fields(cls) if f.name not in data and f.default is MISSING and f.default_factory is MISSING]
 
 
 @dataclass(kw_only=True)
@@ -96,6 +110,32 @@ class TrialResult:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrialResult:
+        """The inverse of ``to_dict`` (rollout records as dicts or ``RolloutRecord``); ShapeError naming what is
+        missing or unknown.
+        """
+        names = {f.name for f in fields(cls)}
+        missing = _missing_fields(cls, data)
+        unknown = sorted(k for k in data if k not in names)
+        if missing or unknown:
+            problems = ([f"lacks {', '.join(missing)}"] if missing else []) + (
+                [f"has unknown fields {', '.join(unknown)}"] if unknown else []
+            )
+            raise ShapeError(f"trial result {' and '.join(problems)}; expected the fields of TrialResult")
+        log = []
+        for i, rec in enumerate(data.get("log") or []):
+            if isinstance(rec, RolloutRecord):
+                log.append(rec)
+                continue
+            if not isinstance(rec, Mapping):
+                raise ShapeError(f"trial result log[{i}]: expected a RolloutRecord or a dict, got {type(rec).__name__}")
+            lacking = _missing_fields(RolloutRecord, rec)
+            if lacking:
+                raise ShapeError(f"trial result log[{i}] lacks {', '.join(lacking)}; expected a RolloutRecord's fields")
+            log.append(RolloutRecord(**rec))
+        return cls(**{**dict(data), "log": log})
+
 
 def load_plugins(config: LearnConfig, registry: Registry) -> tuple[Compressor, Residual | None]:
     """The trial's compressor and (optional) trained residual, loaded before any rollout so that a bad plugin name,
@@ -105,7 +145,9 @@ def load_plugins(config: LearnConfig, registry: Registry) -> tuple[Compressor, R
     if config.residual is None:
         return compressor, None
     if config.residual_path is None:
-        raise ShapeError("LearnConfig.residual_path: a residual needs the path of a trained model")
+        raise ConfigError(
+            "LearnConfig.residual_path: a residual needs the path of a trained model", key="residual_path"
+        )
     residual: Residual = registry.load("residuals", config.residual).load(config.residual_path)
     return compressor, residual
 
@@ -162,16 +204,20 @@ def observed(rollout: RolloutResult, bias_m: np.ndarray) -> RolloutResult:
     )
 
 
-class _DemoCache:
-    """The last few demonstrations recorded on each long-lived robot, by (task, robot, seed).
+class DemoCache:
+    """The last few demonstrations recorded on each long-lived robot, by (task, robot configuration, seed).
 
     A campaign worker runs every arm of a study on the same seeds, so the same demonstration (a pure function of the
     robot, the task and the seed) would otherwise be re-recorded once per variant and noise level (~60 ms each in
-    the simulated world). Keyed weakly by the robot object, so a closed world's entries go with it.
+    the simulated world). The object that owns the robot owns the cache and passes it to ``run_trial(demos=...)``.
+    Entries are keyed weakly by the robot object, so a closed world's entries go with it; ``size`` is per robot.
     """
 
     def __init__(self, size: int = 32) -> None:
+        if size < 1:
+            raise ConfigError(f"DemoCache.size: expected >= 1, got {size}", key="size")
         self.size = size
+        self.hits = 0
         self._by_robot: weakref.WeakKeyDictionary[Any, OrderedDict[str, tuple[Scene, Demonstration]]]
         self._by_robot = weakref.WeakKeyDictionary()
 
@@ -180,6 +226,7 @@ class _DemoCache:
         if entries is None or key not in entries:
             return None
         entries.move_to_end(key)
+        self.hits += 1
         return entries[key]
 
     def put(self, robot: Any, key: str, value: tuple[Scene, Demonstration]) -> None:
@@ -188,24 +235,32 @@ class _DemoCache:
         while len(entries) > self.size:
             entries.popitem(last=False)
 
-
-_DEMOS = _DemoCache()
+    def __len__(self) -> int:
+        return sum(len(entries) for entries in self._by_robot.values())
 
 
 def _demonstration(
-    world: Robot, config: LearnConfig, seed: int, rng_scene: np.random.Generator, rng_demo: np.random.Generator
+    world: Robot,
+    config: LearnConfig,
+    seed: int,
+    rng_scene: np.random.Generator,
+    rng_demo: np.random.Generator,
+    demos: DemoCache | None,
 ) -> tuple[Scene, Demonstration]:
-    """The trial's scene and demonstration, recorded on ``world`` or taken from ``_DEMOS`` (identical either way)."""
+    """The trial's scene and demonstration, recorded on ``world`` or taken from ``demos`` (identical either way)."""
     if not isinstance(world, Demonstrator):
-        raise ShapeError(f"robot {config.robot!r} cannot record demonstrations; learn needs a simulated world")
+        raise ConfigError(
+            f"robot {config.robot!r} cannot record demonstrations; learn needs a simulated world", key="robot"
+        )
     key = json.dumps([config.task, config.robot, config.robot_params, seed], sort_keys=True, default=str)
-    hit = _DEMOS.get(world, key)
+    hit = demos.get(world, key) if demos is not None else None
     if hit is not None:
         return hit
     scene = world.sample_scene(config.task, rng_scene)
     world.reset(seed=seed, scene=scene)
     demo = world.demonstrate(config.task, scene, rng_demo)
-    _DEMOS.put(world, key, (scene, demo))
+    if demos is not None:
+        demos.put(world, key, (scene, demo))
     return scene, demo
 
 
@@ -226,9 +281,14 @@ def run_trial(
     *,
     registry: Registry | None = None,
     robot: Robot | None = None,
+    demos: DemoCache | None = None,
     on_rollout: Callable[[RolloutRecord], None] | None = None,
 ) -> TrialResult:
-    """Learn ``config.task`` from one simulated demonstration. A passed ``robot`` is used (and left open)."""
+    """Learn ``config.task`` from one simulated demonstration. A passed ``robot`` is used (and left open).
+
+    ``demos``: the caller's cache of demonstrations recorded on ``robot`` (see ``DemoCache``); without one the
+    demonstration is recorded here. The result does not depend on it.
+    """
     t0 = time.perf_counter()
     registry = registry or Registry()
     seq_scene, seq_demo, seq_noise, seq_object, seq_explore = np.random.SeedSequence(seed).spawn(5)
@@ -239,7 +299,7 @@ def run_trial(
     world: Robot = robot if robot is not None else registry.create("robots", config.robot, **config.robot_params)
     try:
         world.connect()
-        scene, demo = _demonstration(world, config, seed, rng_scene, rng_demo)
+        scene, demo = _demonstration(world, config, seed, rng_scene, rng_demo, demos)
         prior, _kept, camera_bias = prepare_prior(config, demo, compressor, residual, rng_noise, rng_object)
         subtasks = split_prior(prior)
         camera = world.camera
@@ -250,7 +310,7 @@ def run_trial(
         seeds = seq_explore.spawn(len(subtasks))
         prefix: list[Plan] = []
         log: list[RolloutRecord] = []
-        counts = {"grasp": 0, "task": 0}
+        counts: dict[str, int] = dict.fromkeys(PHASES, 0)
         lost = 0
         explorer_done = True
         last_physics = (False, "no rollout ran")
@@ -261,6 +321,10 @@ def run_trial(
             )
             while not explorer.done and len(log) < config.budget:
                 phase = explorer.phase
+                if phase not in PHASES:
+                    raise PluginContractError(
+                        f"explorer {config.explorer!r}.phase: expected one of {', '.join(PHASES)}, got {phase!r}"
+                    )
                 plan = explorer.ask()
                 full, start = _full_plan(prefix, sub, plan)
                 world.reset(seed=seed, scene=scene)
@@ -279,7 +343,7 @@ def run_trial(
                 )
                 explorer.tell(fb)
                 last_physics = judge(demo.task, rollout) if k == len(subtasks) - 1 else (False, "earlier subtask")
-                counts[phase if phase in counts else "task"] += 1
+                counts[phase] += 1
                 lost += int(rollout.object_lost)
                 g = sub.grasp_index + 1
                 rec = RolloutRecord(
@@ -303,7 +367,7 @@ def run_trial(
                 break
             solution = explorer.solution
             if solution is None:
-                raise ShapeError(f"explorer {config.explorer!r} reported done without a solution")
+                raise PluginContractError(f"explorer {config.explorer!r} reported done without a solution")
             prefix.append(
                 Plan(positions_m=solution.positions_m, gripper=solution.gripper, index=solution.index + sub.offset)
             )

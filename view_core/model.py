@@ -34,9 +34,17 @@ __all__ = [
     "RolloutResult",
     "Subtask",
     "Feedback",
+    "Phase",
+    "RewardUnit",
 ]
 
 TaskKind = Literal["pick", "push", "move"]
+#: what an explorer's next ask explores: the grasp (rows up to g+1) or the task (the rows after the grasp)
+Phase = Literal["grasp", "task"]
+#: the unit of ``Feedback.rewards``: pixels of the fixed camera, or metres
+RewardUnit = Literal["px", "m"]
+#: plans whose positions agree to this (metres) are the same plan, so one that travelled as JSON still matches
+SAME_PLAN_ATOL_M = 1e-9
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -304,6 +312,15 @@ class Plan:
     def __len__(self) -> int:
         return int(self.positions_m.shape[0])
 
+    def same_as(self, other: Plan) -> bool:
+        """True when ``other`` is this plan: same rows and gripper commands, positions equal to 1e-9 m."""
+        return (
+            len(self) == len(other)
+            and np.array_equal(self.index, other.index)
+            and np.array_equal(self.gripper, other.gripper)
+            and bool(np.allclose(self.positions_m, other.positions_m, rtol=0.0, atol=SAME_PLAN_ATOL_M))
+        )
+
     def grasp_rows(self) -> np.ndarray:
         """Rows where the gripper closes (open -> closed, the robot starts open)."""
         prev = np.concatenate([[0.0], self.gripper[:-1]])
@@ -426,3 +443,13 @@ class Feedback:
         object.__setattr__(self, "rewards", as_array("Feedback.rewards", self.rewards, (m,)))
         object.__setattr__(self, "object_error_m", as_array("Feedback.object_error_m", self.object_error_m, (m,)))
         object.__setattr__(self, "holding", as_array("Feedback.holding", self.holding, (m,), dtype=bool))
+
+    def held_at(self, row: int) -> bool:
+        """The robot held the object at plan row ``row`` and never lost it."""
+        return bool(self.holding[row]) and not self.object_lost
+
+    def solved_from(self, row: int, freeze_m: float) -> bool:
+        """Held at ``row`` and every row from ``row`` on has its object error under ``freeze_m`` metres: the test the
+        explorers share for "this rollout did the task".
+        """
+        return self.held_at(row) and bool(np.all(self.object_error_m[row:] < freeze_m))

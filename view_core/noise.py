@@ -1,14 +1,15 @@
 """Distortions of a demonstration's hand path, standing in for extraction error (paper section 5).
 
 Both models distort the *dense* prior, before compression, so every compressor and explorer in a study sees the same
-distorted prior for the same seed. The start is never moved: the robot always begins from its own home.
+distorted prior for the same seed. The start is never moved: the robot always begins from its own home
+(docs/decisions.md#noise.start_fixed).
 
 - ``gaussian``: per-axis N(0, sigma^2) offsets drawn at every demonstrated waypoint after the start (the
   demonstration's keyframes) and interpolated linearly in time between them, so each waypoint is off by a Gaussian
-  vector and the path stays piecewise linear (SQUISH-E still finds its corners). Offsets are drawn from the trial's
-  generator, so they differ per seed.
+  vector and the path stays piecewise linear, so SQUISH-E still finds its corners
+  (docs/decisions.md#noise.gaussian_keyframes). Offsets are drawn from the trial's generator, so they differ per seed.
 - ``tanh``: the paper's consistent field eta(x) = scale * tanh((x - C) / lambda) (eq. 5): a function of position,
-  the same for every task in the workspace, which is what lets a residual learn it.
+  the same for every task in the workspace, which is what lets a residual learn it (docs/decisions.md#noise.tanh_field).
 """
 
 from __future__ import annotations
@@ -65,9 +66,9 @@ class GaussianNoise(NoiseModel):
 class TanhField(NoiseModel):
     """eta(x) = scale_m * tanh((x - centre_m) / length_m), per axis.
 
-    The defaults were fitted (random search) so that over the simulated world's workspace (robot base frame, table
-    top at z = 0: x 0.3-0.68, y -0.32-0.32, z 0.01-0.4 m) distortions span about 4-29 cm (median 18 cm), as the
-    paper states (4-30 cm).
+    centre_m, length_m, scale_m: (3,) metres, robot base frame. The defaults were fitted (random search) so that
+    over the simulated world's workspace the distortions span the paper's range, 4-30 cm
+    (docs/decisions.md#noise.tanh_field).
     """
 
     centre_m: np.ndarray = field(default_factory=lambda: np.array([0.213, -0.281, 0.082]))

@@ -10,22 +10,56 @@ from __future__ import annotations
 import difflib
 import importlib.metadata as md
 import inspect
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar, overload
 
 from view_core.errors import (
+    ConfigError,
     DuplicatePluginError,
     PluginError,
     PluginInterfaceError,
     PluginLoadError,
     PluginNotFoundError,
 )
-from view_core.interfaces import GROUPS
+from view_core.interfaces import CONTEXT, GROUPS
+from view_core.params import Params, nested_plugins, parse_params
 
-__all__ = ["Registry", "PluginInfo", "group_name"]
+__all__ = ["Registry", "PluginInfo", "group_name", "family_of"]
 
 PREFIX = "viewil."
+T = TypeVar("T")
+
+#: a plugin that fails to import for want of one of these modules gets an install hint: the extra that brings it
+INSTALL_HINTS = {
+    "torch": "viewil[residual]",
+    "pybullet": "viewil[sim]",
+    "pybullet_data": "viewil[sim]",
+    "bayes_opt": "viewil[explore]",
+    "sklearn": "viewil[explore]",
+    "scipy": "viewil[explore]",
+    "ray": "viewil[ray]",
+    "zenoh": "viewil[host]",
+    "rtde_control": "viewil[ur]",
+    "rtde_receive": "viewil[ur]",
+    "pyrealsense2": "viewil[realsense]",
+}
+
+
+def family_of(group: type | str) -> str:
+    """The family name of a group given as an interface (``Explorer``) or a name ("explorers", "viewil.explorers")."""
+    if isinstance(group, str):
+        return group.removeprefix(PREFIX)
+    for family, interface in GROUPS.items():
+        if group is interface:
+            return family
+    raise PluginNotFoundError(
+        f"{getattr(group, '__name__', group)!r} is not a plugin interface; expected one of "
+        f"{', '.join(i.__name__ for i in GROUPS.values())}",
+        group=str(group),
+        name="",
+        available=list(GROUPS),
+    )
 
 
 def group_name(family: str) -> str:
@@ -76,8 +110,8 @@ class Registry:
     def families(self) -> list[str]:
         return list(GROUPS)
 
-    def _check_family(self, family: str) -> str:
-        family = family.removeprefix(PREFIX)
+    def _check_family(self, group: type | str) -> str:
+        family = family_of(group)
         if family not in GROUPS:
             close = difflib.get_close_matches(family, GROUPS, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -89,11 +123,11 @@ class Registry:
             )
         return family
 
-    def names(self, family: str) -> list[str]:
+    def names(self, family: type | str) -> list[str]:
         """Every registered name in the family, loadable or not, sorted."""
         return sorted(self._discover()[self._check_family(family)])
 
-    def info(self, family: str) -> list[PluginInfo]:
+    def info(self, family: type | str) -> list[PluginInfo]:
         family = self._check_family(family)
         return [
             PluginInfo(family, name, ep.value, dist)
@@ -102,7 +136,7 @@ class Registry:
         ]
 
     # loading -----------------------------------------------------------------------------------------------------
-    def load(self, family: str, name: str) -> Any:
+    def load(self, family: type | str, name: str) -> Any:
         """The validated plugin class registered as ``name``; raises a PluginError naming what is available."""
         family = self._check_family(family)
         key = (family, name)
@@ -135,8 +169,12 @@ class Registry:
             try:
                 obj = ep.load()
             except Exception as exc:  # a broken third-party plugin must not break the others
+                missing = getattr(exc, "name", None) if isinstance(exc, ModuleNotFoundError) else None
+                root = str(missing).split(".")[0] if missing else ""
+                hint = f"; install it with: pip install '{INSTALL_HINTS[root]}'" if root in INSTALL_HINTS else ""
                 raise PluginLoadError(
-                    f"{family} plugin {name!r} ({ep.value}, from {dist}) failed to import: {type(exc).__name__}: {exc}",
+                    f"{family} plugin {name!r} ({ep.value}, from {dist}) failed to import: {type(exc).__name__}: "
+                    f"{exc}{hint}",
                     group=family,
                     name=name,
                     available=available,
@@ -170,19 +208,87 @@ class Registry:
                 available=available,
             )
 
-    def create(self, family: str, name: str, /, *args: Any, **kwargs: Any) -> Any:
-        """Load ``name`` and construct it; a parameter its constructor does not take is reported with its name."""
-        cls = self.load(family, name)
+    # parameters --------------------------------------------------------------------------------------------------
+    def params_model(self, family: type | str, name: str) -> type[Params] | None:
+        """The plugin's parameter model (its ``Params``), or None for a duck-typed plugin that declares none."""
+        model = getattr(self.load(family, name), "Params", None)
+        return model if isinstance(model, type) and issubclass(model, Params) else None
+
+    def validate(
+        self, family: type | str, name: str, params: Mapping[str, Any] | None = None, *, where: str = ""
+    ) -> Params | None:
+        """Check ``params`` for plugin ``name`` (and every plugin they name, recursively) without creating anything.
+
+        Raises ConfigError naming ``where`` (e.g. "variants.view.explorer_params"), the plugin, the field and the
+        value. Returns the validated model (None for a plugin without one, whose parameter names are checked
+        against its constructor instead).
+        """
+        fam = self._check_family(family)
+        values = dict(params or {})
+        owner = f"{where + ': ' if where else ''}{fam[:-1]} {name!r}"
+        cls = self.load(fam, name)
+        model = self.params_model(fam, name)
+        if model is None:
+            self._check_signature(fam, name, cls, values, owner)
+            return None
+        parsed = parse_params(owner, model, values)
+        for field, group, nested, nested_params in nested_plugins(model, parsed):
+            sub = f"{where + '.' if where else ''}{field}"
+            try:
+                self.validate(group, nested, nested_params, where=sub)
+            except PluginNotFoundError as exc:
+                raise ConfigError(f"{owner}.{field}: {exc}", key=field) from exc
+        return parsed
+
+    def _check_signature(self, family: str, name: str, cls: Any, values: dict[str, Any], owner: str) -> None:
+        try:
+            sig = inspect.signature(cls)
+        except (TypeError, ValueError):  # a class whose signature cannot be read: leave it to construction
+            return
+        if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values()):
+            return
+        unknown = sorted(k for k in values if k not in sig.parameters)
+        if unknown:
+            accepted = [p for p in sig.parameters if p not in CONTEXT[family]]
+            raise ConfigError(
+                f"{owner} has no parameter {', '.join(unknown)}; it accepts {', '.join(accepted) or 'none'}",
+                key=unknown[0],
+            )
+
+    @overload
+    def create(self, family: type[T], name: str, /, *args: Any, **kwargs: Any) -> T: ...
+
+    @overload
+    def create(self, family: str, name: str, /, *args: Any, **kwargs: Any) -> Any: ...
+
+    def create(self, family: type | str, name: str, /, *args: Any, **kwargs: Any) -> Any:
+        """Load ``name`` and construct it, validating its parameters first.
+
+        ``args`` and the keywords in ``CONTEXT[family]`` (problem, registry, seed, bounds, x0) are passed as they
+        are; every other keyword is a parameter, checked against the plugin's ``Params`` model, so a bad value is
+        reported with the plugin, the field and the value before anything is built.
+        """
+        fam = self._check_family(family)
+        cls = self.load(fam, name)
+        params = {k: v for k, v in kwargs.items() if k not in CONTEXT[fam]}
+        self.validate(fam, name, params)
         try:
             inspect.signature(cls).bind(*args, **kwargs)
         except TypeError as exc:
             raise PluginInterfaceError(
-                f"{family} plugin {name!r}: bad parameters {sorted(kwargs)}: {exc}",
-                group=family,
+                f"{fam} plugin {name!r}: bad arguments {sorted(kwargs)}: {exc}",
+                group=fam,
                 name=name,
-                available=self.names(family),
+                available=self.names(fam),
             ) from exc
+        except ValueError:  # no readable signature: let the constructor decide
+            pass
         return cls(*args, **kwargs)
+
+    def schema(self, family: type | str, name: str) -> dict[str, Any]:
+        """The plugin's parameters as a JSON schema (defaults, bounds, descriptions); {} without a model."""
+        model = self.params_model(family, name)
+        return model.model_json_schema() if model is not None else {}
 
     def broken(self) -> dict[str, dict[str, str]]:
         """Family -> name -> error, after trying to load every registered plugin."""
@@ -195,10 +301,13 @@ class Registry:
                     out.setdefault(family, {})[name] = str(err)
         return out
 
-    def report(self) -> dict[str, Any]:
-        """A JSON-ready summary: every family's loadable names and the broken ones with their errors."""
+    def report(self, *, schemas: bool = False) -> dict[str, Any]:
+        """A JSON-ready summary: every family's loadable names and the broken ones with their errors; with
+        ``schemas``, also ``params``: family -> name -> the JSON schema of its parameters.
+        """
         broken = self.broken()
-        return {
-            "plugins": {f: [n for n in self.names(f) if n not in broken.get(f, {})] for f in GROUPS},
-            "broken": broken,
-        }
+        loadable = {f: [n for n in self.names(f) if n not in broken.get(f, {})] for f in GROUPS}
+        out: dict[str, Any] = {"plugins": loadable, "broken": broken}
+        if schemas:
+            out["params"] = {f: {n: self.schema(f, n) for n in names} for f, names in loadable.items()}
+        return out

@@ -3,7 +3,7 @@ and in the rollout, at each waypoint.
 
 Distances are in pixels when both tracks have pixels (fewer transformation errors, as the paper argues), else metres.
 They are bounded: an object flung out of the workspace or out of view scores the bound, never an outlier that
-swamps the statistics the explorers compute from reward variation.
+swamps the statistics the explorers compute from reward variation (docs/decisions.md#reward.bounded).
 """
 
 from __future__ import annotations
@@ -13,16 +13,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from view_core.errors import ShapeError
-from view_core.model import Feedback, ObjectTrack, Plan, RolloutResult
+from view_core.model import Feedback, ObjectTrack, Plan, RewardUnit, RolloutResult
 
 __all__ = ["RewardModel"]
 
 
 @dataclass(frozen=True, kw_only=True)
 class RewardModel:
-    """unit: "px" or "m"; max_px / max_m: the bound on a distance (the image diagonal is a natural pixel bound)."""
+    """unit: "px" or "m"; max_px, max_m: the bound on a distance, pixels and metres (``run_trial`` passes half the
+    camera's image diagonal as max_px). A lost object scores the bound on every row.
+    """
 
-    unit: str = "px"
+    unit: RewardUnit = "px"
     max_px: float = 400.0
     max_m: float = 0.5
 

@@ -1,7 +1,8 @@
 """Synchronized Euclidean distance (SED): how far a sample lies from where a simplified path puts it *at its time*.
 
 Unlike the perpendicular distance, SED compares a sample with the point that moves at constant velocity between two
-kept samples, so a stop or a speed change on a straight line counts as error. SQUISH-E uses it as its priority.
+kept samples, so a stop or a speed change on a straight line counts as error. SQUISH-E uses it as its priority
+(docs/decisions.md#sed.synchronised).
 """
 
 from __future__ import annotations

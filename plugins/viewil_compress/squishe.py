@@ -9,10 +9,11 @@ so SQUISH-E(mu) leaves every removed sample within ``mu`` of the time-interpolat
 Two phases: while streaming, the queue's capacity ``beta`` (4, then ``floor(i / ratio) + 1`` after ``i`` samples)
 caps what is held, dropping the lowest priority whenever the queue is full; afterwards, the lowest priority is dropped
 while it is <= ``mu``. The cost is O(n log(n / ratio)): a binary heap (``heapq``) holds at most a constant factor
-more entries than the queue, because stale entries are skipped when popped and purged when they outnumber live ones.
+more entries than the queue, because stale entries are skipped when popped and purged when they outnumber live ones
+(docs/decisions.md#squishe.implementation).
 
 Forced samples (the endpoints, and in VIEW the first and last frame of every contact interval, i.e. grasp and
-release) get infinite priority and are never dropped.
+release) get infinite priority and are never dropped (docs/decisions.md#squishe.keep_contact_changes).
 """
 
 from __future__ import annotations
@@ -20,14 +21,16 @@ from __future__ import annotations
 import heapq
 import math
 import numbers
-from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
+from pydantic import Field
 
 from view_core.arrays import as_array
-from view_core.errors import ShapeError, SpecError
+from view_core.errors import ConfigError, ShapeError
 from view_core.interfaces import Compressor
 from view_core.model import Trajectory
+from view_core.params import Params
 from viewil_compress.sed import check_times
 
 __all__ = ["SquishE", "squish_e", "contact_change_indices"]
@@ -41,9 +44,9 @@ def _is_real(x: object) -> bool:
 
 def _check_params(ratio: float, mu_m: float, owner: str) -> None:
     if not (_is_real(ratio) and math.isfinite(ratio) and ratio >= 1):
-        raise SpecError(f"{owner}.ratio: expected a finite number >= 1, got {ratio!r}", key="ratio")
+        raise ConfigError(f"{owner}.ratio: expected a finite number >= 1, got {ratio!r}", key="ratio")
     if not (_is_real(mu_m) and math.isfinite(mu_m) and mu_m >= 0):
-        raise SpecError(f"{owner}.mu_m: expected a finite number >= 0 (metres), got {mu_m!r}", key="mu_m")
+        raise ConfigError(f"{owner}.mu_m: expected a finite number >= 0 (metres), got {mu_m!r}", key="mu_m")
 
 
 def contact_change_indices(contact: np.ndarray) -> np.ndarray:
@@ -80,7 +83,8 @@ def squish_e(
     SQUISH-E(lambda)); keep: indices that must survive whatever their error.
 
     The streaming counter is the number of samples read so far (1 for the first), so that with ratio = 1 the
-    capacity always exceeds the queue and SQUISH-E(mu) drops nothing outside its error bound. The capacity after
+    capacity always exceeds the queue and SQUISH-E(mu) drops nothing outside its error bound
+    (docs/decisions.md#squishe.stream_counter). The capacity after
     n samples is beta = max(4, floor(n / ratio) + 1), so at most max(3, floor(n / ratio), 2 + F) samples are kept,
     F being the forced samples strictly inside the path; on generic data with mu = 0, exactly max(3, floor(n / ratio)).
     """
@@ -103,7 +107,10 @@ def squish_e(
 
 
 class _SquishE:
-    """One run of the algorithm over plain Python floats: per-element numpy scalar arithmetic is far slower."""
+    """One run of the algorithm over plain Python floats: per-element numpy scalar arithmetic is far slower.
+
+    See docs/decisions.md#squishe.implementation.
+    """
 
     def __init__(self, times: list[float], points: list[tuple[float, ...]], forced: list[bool]) -> None:
         n = len(times)
@@ -130,8 +137,9 @@ class _SquishE:
                 self.succ[i - 1] = i
                 self.pred[i] = i - 1
                 self._adjust(i - 1)
-            # ">=" and a loop rather than the paper's "== beta": when forced samples fill the queue it may overflow,
+            # ">=" and a loop rather than the published "== beta": when forced samples fill the queue it may overflow,
             # and it must shrink back as soon as there is something removable again
+            # (docs/decisions.md#squishe.queue_overflow)
             while self.size >= beta and self._reduce(_INF):
                 pass
         while self._reduce(mu_m):
@@ -187,34 +195,26 @@ class _SquishE:
         return True
 
 
-@dataclass(frozen=True, kw_only=True)
+class SquishEParams(Params):
+    """``SquishE``'s parameters (why SQUISH-E(mu) at 2 cm: docs/decisions.md#squishe.mu_m)."""
+
+    ratio: float = Field(1.0, ge=1, description="least compression ratio lambda (1: no count limit)")
+    mu_m: float = Field(0.02, ge=0, description="SED error bound, m")
+    keep_contact_changes: bool = Field(True, description="force the first and last frame of every contact interval")
+
+
 class SquishE(Compressor):
     """SQUISH-E on the hand path, keeping the contact changes (grasp and release) as waypoints.
 
-    ratio: least compression ratio lambda >= 1 (1: no count limit); mu_m: SED error bound, metres;
-    keep_contact_changes: force the first and last frame of every contact interval.
-
-    The default, SQUISH-E(mu) with mu = 2 cm, suits VIEW's demonstrations (~40 samples at 20 Hz, piecewise linear
-    in space and time): corners and contact changes survive, while tracking wiggle of a few millimetres does not, which
-    leaves the 3-5 waypoints the paper reports. 2 cm is well below the segment lengths (10-40 cm) and below the ~6 cm
-    of a grasp's tolerance along the finger pads, so dropping a sample never moves the path by more than the
-    exploration corrects anyway. An error bound, unlike a fixed ratio, does not force extra waypoints onto long
-    straight demonstrations nor drop corners from short, busy ones.
+    The default, SQUISH-E(mu) with mu = 2 cm, keeps the corners and contact changes of VIEW's demonstrations and
+    drops a few millimetres of tracking wiggle (docs/decisions.md#squishe.mu_m). Parameters: ``SquishEParams``.
     """
 
-    ratio: float = 1.0
-    mu_m: float = 0.02
-    keep_contact_changes: bool = True
-
-    def __post_init__(self) -> None:
-        _check_params(self.ratio, self.mu_m, "SquishE")
-        if not isinstance(self.keep_contact_changes, bool | np.bool_):
-            raise SpecError(
-                f"SquishE.keep_contact_changes: expected a bool, got {self.keep_contact_changes!r}",
-                key="keep_contact_changes",
-            )
+    Params: ClassVar[type[SquishEParams]] = SquishEParams
+    params: SquishEParams
 
     def compress(self, trajectory: Trajectory) -> np.ndarray:
         """(K,) int64 kept sample indices of ``trajectory``, strictly increasing, endpoints included."""
-        keep = contact_change_indices(trajectory.contact) if self.keep_contact_changes else None
-        return squish_e(trajectory.times_s, trajectory.positions_m, ratio=self.ratio, mu_m=self.mu_m, keep=keep)
+        p = self.params
+        keep = contact_change_indices(trajectory.contact) if p.keep_contact_changes else None
+        return squish_e(trajectory.times_s, trajectory.positions_m, ratio=p.ratio, mu_m=p.mu_m, keep=keep)

@@ -2,20 +2,22 @@
 
 It keeps the first sample and then each sample at which the elapsed time reaches the next multiple of the period.
 Unlike SQUISH-E it forces nothing else: neither the last sample nor the contact changes, because losing the grasp
-frame between two ticks is exactly the failure the ablation exhibits.
+frame between two ticks is exactly the failure the ablation exhibits (docs/decisions.md#uniform.forces_nothing).
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
+from pydantic import Field
 
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 from view_core.interfaces import Compressor
 from view_core.model import Trajectory
+from view_core.params import Params
 from viewil_compress.sed import check_times
 
 __all__ = ["UniformRate", "uniform_rate"]
@@ -27,7 +29,8 @@ def uniform_rate(times_s: np.ndarray, *, rate_hz: float) -> np.ndarray:
     times_s: (N,) seconds, strictly increasing. A sample "reaches" tick k when its elapsed time is at least
     k / rate_hz minus half the median sample interval, so timestamp jitter of up to a quarter interval neither
     drops a tick nor takes the sample before it. After a kept sample the next tick is the first one it has not
-    reached, so a gap in the recording skips the ticks it spans instead of keeping every sample after it.
+    reached, so a gap in the recording skips the ticks it spans instead of keeping every sample after it
+    (docs/decisions.md#uniform.tick_slack).
     """
     _check_rate(rate_hz, "uniform_rate")
     t = check_times("uniform_rate.times_s", times_s)
@@ -49,22 +52,25 @@ def uniform_rate(times_s: np.ndarray, *, rate_hz: float) -> np.ndarray:
 def _check_rate(rate_hz: float, owner: str) -> None:
     ok = isinstance(rate_hz, numbers.Real) and not isinstance(rate_hz, bool)
     if not (ok and math.isfinite(rate_hz) and rate_hz > 0):
-        raise SpecError(f"{owner}.rate_hz: expected a finite number > 0 (Hz), got {rate_hz!r}", key="rate_hz")
+        raise ConfigError(f"{owner}.rate_hz: expected a finite number > 0 (Hz), got {rate_hz!r}", key="rate_hz")
 
 
-@dataclass(frozen=True, kw_only=True)
+class UniformRateParams(Params):
+    """``UniformRate``'s parameters (why 10 Hz: docs/decisions.md#uniform.rate_hz)."""
+
+    rate_hz: float = Field(10.0, gt=0, description="sampling rate, Hz (the paper's sweep: 5, 10, 20)")
+
+
 class UniformRate(Compressor):
     """Keep one sample per 1 / rate_hz seconds, starting with the first (the ablation's fixed-rate prior).
 
-    rate_hz: the sampling rate, Hz; 10 Hz is the middle of the paper's 5/10/20 Hz sweep (every 2nd frame of a
-    20 Hz demonstration).
+    The default, 10 Hz, is the middle of the paper's 5/10/20 Hz sweep (every 2nd frame of a 20 Hz demonstration;
+    docs/decisions.md#uniform.rate_hz). Parameters: ``UniformRateParams``.
     """
 
-    rate_hz: float = 10.0
-
-    def __post_init__(self) -> None:
-        _check_rate(self.rate_hz, "UniformRate")
+    Params: ClassVar[type[UniformRateParams]] = UniformRateParams
+    params: UniformRateParams
 
     def compress(self, trajectory: Trajectory) -> np.ndarray:
         """(K,) int64 kept sample indices of ``trajectory``, strictly increasing, the first included."""
-        return uniform_rate(trajectory.times_s, rate_hz=self.rate_hz)
+        return uniform_rate(trajectory.times_s, rate_hz=self.params.rate_hz)

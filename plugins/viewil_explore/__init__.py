@@ -8,20 +8,36 @@ Optimizers (``viewil.optimizers``): ``BayesianOptimizer`` (``bo``, GP-BO via bay
 ``UnifiedBO`` (``unified-bo``: one optimizer over all waypoints). Explorers create optimizers and samplers by name
 through the registry, so a third-party plugin can be configured in.
 
+Explorer parameters are pydantic models in ``viewil_explore.params``: ``SplitParams`` (shared by ``view`` and
+``ours-bo``), ``ViewParams``, ``SplitBOParams`` and ``UnifiedBOParams``. Why each default is what it is: the
+``split.*``, ``view.*``, ``ours-bo.*``, ``unified-bo.*``, ``grasp.*``, ``task.*``, ``sampler.*`` and ``bo.*``
+entries of docs/decisions.md.
+
 Building blocks: ``grasp_box``, ``local_box``, ``cvt_centroids``, ``view_scores``, ``explore_probability``,
-``exploit_weights``, ``CVTGraspSearch``, ``BoxGraspSearch``, ``TaskSearch``.
+``exploit_weights``; the grasp searches ``CVTGraspSearch`` and ``BoxGraspSearch`` and the task search ``TaskSearch``.
+The optimizers, the explorers and these searches all speak ``ask()`` / ``tell()``, with the order rules of
+``view_core.asktell`` (a second ``ask`` before its ``tell``, or a ``tell`` without an ``ask``, raises
+``AskTellOrderError``).
 """
 
 from viewil_explore.baselines import PriorReplay, UnifiedBO
-from viewil_explore.grasp import BoxGraspSearch, CVTGraspSearch, exploit_weights, explore_probability
-from viewil_explore.optimizers import BayesianOptimizer, RandomSearch
+from viewil_explore.grasp import BoxGraspSearch, CVTGraspSearch, GraspSearch, exploit_weights, explore_probability
+from viewil_explore.optimizers import BayesianOptimizer, BOParams, RandomSearch
+from viewil_explore.params import SplitBOParams, SplitParams, UnifiedBOParams, ViewParams
 from viewil_explore.regions import cvt_centroids, grasp_box, local_box
-from viewil_explore.samplers import UniformSampler, ViewSampler, view_scores
+from viewil_explore.samplers import UniformSampler, ViewSampler, ViewSamplerParams, view_scores
 from viewil_explore.split import SplitExplorer
 from viewil_explore.task import TaskSearch
 from viewil_explore.view import SplitBOExplorer, ViewExplorer
 
 __all__ = [
+    "BOParams",
+    "GraspSearch",
+    "SplitBOParams",
+    "SplitParams",
+    "UnifiedBOParams",
+    "ViewParams",
+    "ViewSamplerParams",
     "BayesianOptimizer",
     "BoxGraspSearch",
     "CVTGraspSearch",

@@ -1,30 +1,35 @@
 """The grasp-phase searches (paper section 4.3, Algorithm 3) and the formulas they use.
 
-A search proposes one grasp waypoint at a time and is told the grasp reward R there (the reward at row g+1 of the
+A search is asked for one grasp waypoint at a time and told the grasp reward R there (the reward at row g+1 of the
 grasp plan); the explorer around it decides when the grasp is solved (the robot holds the object at row g+1).
-Both searches start from the prior's grasp point, already tried by the first rollout with reward R_0.
+Both searches start from the prior's grasp point, already tried by the first rollout with reward R_0. The ask/tell
+order is the core's (``view_core.asktell``).
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 
 import numpy as np
 
-from view_core.errors import AskTellOrderError, SpecError
+from view_core.asktell import AskTell
+from view_core.errors import AskTellOrderError, ConfigError, PluginContractError
 from view_core.interfaces import Optimizer, Sampler
 from view_core.model import Box
-from viewil_explore._common import OrderGuard
 from viewil_explore.regions import local_box
 
-__all__ = ["BoxGraspSearch", "CVTGraspSearch", "exploit_weights", "explore_probability", "seeded_ask"]
+__all__ = ["BoxGraspSearch", "CVTGraspSearch", "GraspSearch", "exploit_weights", "explore_probability", "seeded_ask"]
 
 #: makes an optimizer on ``bounds`` whose first ask is ``x0`` (the registry-backed factory of the explorer)
 OptimizerFactory = Callable[[Box, np.ndarray], Optimizer]
 
 
 def explore_probability(alpha: float, sigma_max: float) -> float:
-    """p_explore = clip(alpha / sigma_max, 0, 1); no variation yet (sigma_max = 0) -> 1: nothing to exploit."""
+    """p_explore = clip(alpha / sigma_max, 0, 1); no variation yet (sigma_max = 0) -> 1: nothing to exploit.
+
+    See docs/decisions.md#grasp.explore_probability.
+    """
     if sigma_max <= 0:
         return 1.0
     return float(np.clip(alpha / sigma_max, 0.0, 1.0))
@@ -44,7 +49,7 @@ def seeded_ask(optimizer: Optimizer, known_x: np.ndarray, known_value: float) ->
     """The optimizer's first point worth a rollout.
 
     A fresh optimizer's first ask is its ``x0`` (the contract); when that is ``known_x``, whose value is already
-    known, it is told at once and asked again, so no rollout repeats a tried point.
+    known, it is told at once and asked again, so no rollout repeats a tried point (docs/decisions.md#grasp.seeded_ask).
     """
     x = optimizer.ask()
     if np.allclose(x, known_x, rtol=0.0, atol=1e-9):
@@ -53,23 +58,35 @@ def seeded_ask(optimizer: Optimizer, known_x: np.ndarray, known_value: float) ->
     return x
 
 
-class CVTGraspSearch:
+class GraspSearch(AskTell, ABC):
+    """What the split explorers drive in the grasp phase: ``ask() -> (3,)`` grasp candidate, ``tell(reward)``."""
+
+    @abstractmethod
+    def ask(self) -> np.ndarray:
+        """(3,) the next grasp candidate, metres."""
+
+    @abstractmethod
+    def tell(self, reward: float) -> None:
+        """The grasp reward R at the pending candidate."""
+
+
+class CVTGraspSearch(GraspSearch):
     """VIEW's quality-diversity grasp search: high-level CVT regions, low-level local optimisation.
 
-    Each propose draws u from ``rng``: with probability p_explore (``explore_probability(alpha, sigma_max)``,
+    Each ask draws u from ``rng``: with probability p_explore (``explore_probability(alpha, sigma_max)``,
     sigma_max = max_i |R_i - R_0| / ``reward_scale`` over visited points) the sampler picks an unvisited
     centroid; otherwise a visited point is drawn with ``exploit_weights(gamma, R_i - R_0)`` and a local optimizer
     (``make_optimizer`` on its ``epsilon_m`` box within B, x0 = that point) proposes near it. The local optimizer
     is kept while the draws keep choosing the same centre and replaced when another is drawn. The local optimizer
-    maximises R (``objective="reward"``, the paper) or |R - R_0| (``"variation"``); a local point whose value beats
-    its centre's joins the visited set as a new candidate centre. Once every centroid is visited, every propose
-    exploits.
+    maximises R (``objective="reward"``, the paper) or |R - R_0| (``"variation"``,
+    docs/decisions.md#view.local_objective); a local point whose value beats its centre's joins the visited set as a
+    new candidate centre. Once every centroid is visited, every ask exploits.
 
-    centroids: (M, 3), or a zero-argument function returning them, called at the first exploration (k-means
-    costs ~45 ms, and a search that the first candidate ends never needs it). origin_m: (3,) the prior's grasp
-    point with reward ``origin_reward`` (R_0). first_m: (3,) or None, a point proposed before anything else (the
-    object's grasp estimate, see ``SplitExplorer.object_first``), which then joins the visited set like an explored
-    centroid.
+    centroids: (M, 3) metres, or a zero-argument function returning them, called at the first exploration, so a
+    search that the first candidate ends never runs k-means (docs/decisions.md#grasp.lazy_centroids). origin_m: (3,)
+    the prior's grasp point, metres, with reward ``origin_reward`` (R_0). first_m: (3,) or None, a point asked before
+    anything else (the object's grasp estimate: docs/decisions.md#split.object_first), which then joins the visited
+    set like an explored centroid.
     """
 
     def __init__(
@@ -102,10 +119,10 @@ class CVTGraspSearch:
         self.alpha, self.gamma, self.epsilon_m = float(alpha), float(gamma), float(epsilon_m)
         self._centre: int | None = None
         self._local: Optimizer | None = None
-        self._guard = OrderGuard("CVTGraspSearch")
+        self._step: tuple[str, int, np.ndarray] | None = None
         self.last_mode: str | None = None
         if objective not in ("reward", "variation"):
-            raise SpecError(f"CVTGraspSearch.objective: expected 'reward' or 'variation', got {objective!r}")
+            raise ConfigError(f"CVTGraspSearch.objective: expected 'reward' or 'variation', got {objective!r}")
         self.objective = objective
 
     # state, read-only views for callers and tests -------------------------------------------------------------
@@ -158,22 +175,22 @@ class CVTGraspSearch:
         return explore_probability(self.alpha, float(self.variation().max()) / self._scale)
 
     # ask / tell -----------------------------------------------------------------------------------------------
-    def propose(self) -> np.ndarray:
-        self._guard.check_ask()
+    def ask(self) -> np.ndarray:
+        """(3,) the next grasp candidate, metres."""
+        self._begin_ask()
         if self._first is not None:
             self.last_mode = "first"
-            x = self._first.copy()
-            self._guard.asked(("explore", -1, x))
-            return x
+            return self._asked("explore", -1, self._first.copy())
         explore = self._rng.random() < self.p_explore()
         if explore and self._unvisited:
             row = self._sampler.select(self.unvisited, self.visited)
             if not 0 <= row < len(self._unvisited):
-                raise IndexError(f"sampler returned row {row} of {len(self._unvisited)} unvisited centroids")
+                raise PluginContractError(
+                    f"sampler {type(self._sampler).__name__} returned row {row} of {len(self._unvisited)} unvisited "
+                    "centroids"
+                )
             self.last_mode = "explore"
-            x = self._unvisited[row].copy()
-            self._guard.asked(("explore", row, x))
-            return x
+            return self._asked("explore", row, self._unvisited[row].copy())
         centre = int(self._rng.choice(len(self._points), p=exploit_weights(self.gamma, self.variation())))
         if self._local is None or centre != self._centre:
             self._centre = centre
@@ -183,11 +200,17 @@ class CVTGraspSearch:
         else:
             x = self._local.ask()
         self.last_mode = "exploit"
-        self._guard.asked(("exploit", centre, x))
-        return np.array(x, dtype=np.float64)
+        return self._asked("exploit", centre, np.array(x, dtype=np.float64))
 
-    def observe(self, reward: float) -> None:
-        mode, index, x = self._guard.told()
+    def _asked(self, mode: str, index: int, x: np.ndarray) -> np.ndarray:
+        self._step = (mode, index, x)
+        return np.array(self._hold(x), dtype=np.float64)
+
+    def tell(self, reward: float) -> None:
+        """The grasp reward R at the pending candidate."""
+        self._take_told()
+        assert self._step is not None
+        mode, index, x = self._step
         r = float(reward)
         if mode == "explore":
             if index < 0:
@@ -206,22 +229,23 @@ class CVTGraspSearch:
             self._rewards.append(r)
 
 
-class BoxGraspSearch:
+class BoxGraspSearch(GraspSearch):
     """One optimizer over the whole box B, started at the prior's grasp point (the "ours-bo" ablation)."""
 
     def __init__(self, *, optimizer: Optimizer, origin_m: np.ndarray, origin_reward: float) -> None:
         self._opt = optimizer
         self._first: tuple[np.ndarray, float] | None = (np.asarray(origin_m, dtype=np.float64), float(origin_reward))
-        self._guard = OrderGuard("BoxGraspSearch")
 
-    def propose(self) -> np.ndarray:
-        self._guard.check_ask()
+    def ask(self) -> np.ndarray:
+        """(3,) the next grasp candidate, metres."""
+        self._begin_ask()
         if self._first is not None:
             x = seeded_ask(self._opt, *self._first)
             self._first = None
         else:
             x = self._opt.ask()
-        return np.array(self._guard.asked(np.asarray(x, dtype=np.float64)))
+        return np.array(self._hold(np.asarray(x, dtype=np.float64)))
 
-    def observe(self, reward: float) -> None:
-        self._opt.tell(self._guard.told(), float(reward))
+    def tell(self, reward: float) -> None:
+        """The grasp reward R at the pending candidate."""
+        self._opt.tell(self._take_told(), float(reward))

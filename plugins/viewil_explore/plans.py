@@ -7,7 +7,7 @@ import numpy as np
 from view_core.interfaces import ExplorationProblem
 from view_core.model import Plan
 
-__all__ = ["prior_positions", "rows_plan", "same_plan"]
+__all__ = ["prior_positions", "rows_plan"]
 
 
 def prior_positions(problem: ExplorationProblem) -> np.ndarray:
@@ -20,13 +20,3 @@ def rows_plan(problem: ExplorationProblem, positions_m: np.ndarray, rows: np.nda
     r = np.asarray(rows, dtype=np.int64)
     gripper = np.asarray(problem.subtask.prior.hand.gripper, dtype=np.float64)[r]
     return Plan(positions_m=problem.workspace.clip(np.asarray(positions_m, dtype=np.float64)), gripper=gripper, index=r)
-
-
-def same_plan(a: Plan, b: Plan) -> bool:
-    """True when ``b`` is ``a`` (positions equal to 1e-9 m, so a plan that travelled as JSON still matches)."""
-    return (
-        len(a) == len(b)
-        and np.array_equal(a.index, b.index)
-        and np.array_equal(a.gripper, b.gripper)
-        and bool(np.allclose(a.positions_m, b.positions_m, rtol=0.0, atol=1e-9))
-    )

@@ -6,10 +6,9 @@ import numpy as np
 from sklearn.cluster import KMeans
 
 from view_core.arrays import as_array
+from view_core.checks import Seed, check_int, check_real, int_seed, seed_sequence
 from view_core.errors import ShapeError
-from view_core.interfaces import Seed
 from view_core.model import Box
-from viewil_explore._common import check_int, check_real, int_seed, seed_sequence
 
 __all__ = ["cvt_centroids", "grasp_box", "local_box"]
 
@@ -26,10 +25,10 @@ def grasp_box(
 
     The axis-aligned box circumscribing ``object_m - delta * j`` and ``hand_m + delta * j`` (j: the unit vector from
     object to hand, so the diagonal is extended by ``delta_m`` past both ends), united with the cube
-    ``object_m +- object_margin_m``, then intersected with ``workspace``. The cube is what the reference code
-    searched (object estimate +-7 cm, joined with the hand point): the object estimate is far more accurate than the
-    hand prior, so the region around it must be covered however the diagonal falls. When hand and object coincide,
-    j is undefined and taken as 0 (B is the cube).
+    ``object_m +- object_margin_m``, then intersected with ``workspace`` (docs/decisions.md#split.delta_m). The
+    object estimate is far more accurate than the hand prior, so the cube around it is covered however the diagonal
+    falls (docs/decisions.md#split.object_margin_m). When hand and object coincide, j is undefined and taken as 0 (B
+    is the cube).
     """
     h = as_array("grasp_box.hand_m", hand_m, (3,))
     o = as_array("grasp_box.object_m", object_m, (3,))
@@ -55,8 +54,7 @@ def cvt_centroids(box: Box, *, n_regions: int, n_samples: int, seed: Seed, n_ini
     """Centroidal Voronoi tessellation of ``box``: k-means (scikit-learn, seeded) on uniform samples.
 
     Returns (n_regions, d) centroids inside the box (a mean of points in a convex set stays in it), in a fixed order
-    for a fixed seed. ``n_samples`` uniform points approximate the volume: ~50 per region keeps each centroid within
-    a few percent of a region's width of its exact position, at ~0.1 s for 100 regions.
+    for a fixed seed. ``n_samples`` uniform points approximate the volume (how many: docs/decisions.md#view.n_samples).
     """
     m = check_int("cvt_centroids", "n_regions", n_regions, low=1)
     n = check_int("cvt_centroids", "n_samples", n_samples, low=1)

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from pydantic import Field
 
 from view_core.arrays import as_array
+from view_core.checks import Seed, seed_sequence
 from view_core.errors import ShapeError
-from view_core.interfaces import Sampler, Seed
-from viewil_explore._common import check_int, seed_sequence
+from view_core.interfaces import Sampler
+from view_core.params import NoParams, Params
 
-__all__ = ["UniformSampler", "ViewSampler", "distance_terms", "normalise", "view_scores"]
+__all__ = ["UniformSampler", "ViewSampler", "ViewSamplerParams", "distance_terms", "normalise", "view_scores"]
 
 #: variances below this (m^2) count as zero: exactly equidistant candidates would otherwise give 1/nu = inf
+#: (docs/decisions.md#sampler.normalised_terms)
 _NU_FLOOR = 1e-12
 #: scores this close count as a tie, broken by the sampler's generator
 _TIE = 1e-12
@@ -50,24 +55,32 @@ def distance_terms(unvisited: np.ndarray, visited: np.ndarray, k: int) -> tuple[
 def view_scores(unvisited: np.ndarray, visited: np.ndarray, k: int) -> np.ndarray:
     """Eq. 3's score per unvisited row: D_norm + (1/nu)_norm, in [0, 2].
 
-    nu is floored at 1e-12 before inverting. Both terms are min-max normalised over the unvisited set, so neither
-    unit nor scale lets one swamp the other. With one visited point nu is 0 for every candidate: the term is
-    constant and drops out, leaving pure distance.
+    nu is floored at 1e-12 m^2 before inverting. Both terms are min-max normalised over the unvisited set, so neither
+    unit nor scale lets one swamp the other (docs/decisions.md#sampler.normalised_terms). With one visited point nu
+    is 0 for every candidate: the term is constant and drops out, leaving pure distance.
     """
     d_knn, nu = distance_terms(unvisited, visited, k)
     return normalise(d_knn) + normalise(1.0 / np.maximum(nu, _NU_FLOOR))
 
 
+class ViewSamplerParams(Params):
+    """``ViewSampler``'s parameters (reasons: docs/decisions.md#sampler.k)."""
+
+    k: int = Field(3, ge=1, description="visited neighbours averaged in the distance term D")
+
+
 class ViewSampler(Sampler):
     """VIEW's sampler: the unvisited centroid far from what was tried and about equally far from all of it.
 
-    k=3: neighbours in the distance term; a few, so one close visited point does not hide a region that is
-    otherwise unexplored, yet a lone far visited point does not dominate (the reference code used 10% of 100).
-    Ties (equal scores within 1e-12) are broken uniformly with the sampler's own generator.
+    Ties (equal scores within 1e-12) are broken uniformly with the sampler's own generator. Parameters:
+    ``ViewSamplerParams``.
     """
 
-    def __init__(self, *, seed: Seed, k: int = 3) -> None:
-        self.k = check_int("ViewSampler", "k", k, low=1)
+    Params = ViewSamplerParams
+
+    def __init__(self, *, seed: Seed, **params: Any) -> None:
+        self.params = ViewSamplerParams.parse(self, params)
+        self.k = self.params.k
         self._rng = np.random.default_rng(seed_sequence(seed))
 
     def select(self, unvisited: np.ndarray, visited: np.ndarray) -> int:
@@ -78,6 +91,8 @@ class ViewSampler(Sampler):
 
 class UniformSampler(Sampler):
     """A uniformly random unvisited centroid: CMA-ME's choice, the baseline VIEW's sampler is compared with."""
+
+    Params = NoParams
 
     def __init__(self, *, seed: Seed) -> None:
         self._rng = np.random.default_rng(seed_sequence(seed))

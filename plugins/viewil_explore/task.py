@@ -2,10 +2,11 @@
 
 Rewards are per waypoint (the object's distance to the demonstration there), so each task row has its own
 optimizer, told only its own row's value (its reward, or minus its object error). A row freezes once its object
-error is under ``freeze_m``: its optimizer
-stops and the point that got there is kept. A frozen row whose error rises again (another row moved the object, or
-the physics varied) thaws and its optimizer resumes. The search is solved when one rollout has every task row under
-``freeze_m``, so the plan it returns is a real full-plan success, not a stitch of rows from different rollouts.
+error is under ``freeze_m``: its optimizer stops and the point that got there is kept. A frozen row whose error rises
+again (another row moved the object, or the physics varied) thaws and its optimizer resumes
+(docs/decisions.md#task.freeze_thaw). The search is solved when one rollout has every task row under ``freeze_m``, so
+the plan it returns is a real full-plan success, not a stitch of rows from different rollouts
+(docs/decisions.md#task.full_plan_success).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from view_core.asktell import AskTell
 from view_core.errors import AskTellOrderError, ShapeError
 from view_core.interfaces import Optimizer
 from view_core.model import Box
@@ -21,11 +23,12 @@ from view_core.model import Box
 __all__ = ["TaskSearch"]
 
 
-class TaskSearch:
+class TaskSearch(AskTell):
     """Parallel per-row search over task waypoints.
 
-    x0_m: (R, 3) each row's start point (the prior's waypoint), inside ``boxes[i]``; ``make_optimizer(box, x0)``
-    creates each row's optimizer (through the registry, so any optimizer plugin fits).
+    x0_m: (R, 3) each row's start point, metres (the prior's waypoint, or the explorer's corrected start), inside
+    ``boxes[i]``; ``make_optimizer(box, x0)`` creates each row's optimizer (through the registry, so any optimizer
+    plugin fits); freeze_m: the object error under which a row freezes, metres.
     """
 
     def __init__(
@@ -44,7 +47,6 @@ class TaskSearch:
         self.freeze_m = float(freeze_m)
         self._pending: list[np.ndarray | None] = [None] * len(self._opts)
         self._frozen: list[np.ndarray | None] = [None] * len(self._opts)
-        self._proposed: np.ndarray | None = None
         self.solved = False
 
     @property
@@ -56,10 +58,9 @@ class TaskSearch:
         """(R,) bool: which rows are frozen now."""
         return np.array([f is not None for f in self._frozen])
 
-    def propose(self) -> np.ndarray:
+    def ask(self) -> np.ndarray:
         """(R, 3) the next task waypoints: frozen rows keep their point, the others ask their optimizer."""
-        if self._proposed is not None:
-            raise AskTellOrderError("TaskSearch: propose() was called twice without observe()")
+        self._begin_ask()
         out = np.empty((self.n_rows, 3))
         for i, opt in enumerate(self._opts):
             if self._frozen[i] is not None:
@@ -68,25 +69,22 @@ class TaskSearch:
             if self._pending[i] is None:
                 self._pending[i] = np.asarray(opt.ask(), dtype=np.float64)
             out[i] = self._pending[i]
-        self._proposed = out
-        return out.copy()
+        return np.array(self._hold(out))
 
-    def observe(self, rewards: np.ndarray, errors_m: np.ndarray) -> None:
-        """Per-row rewards (R,) and object errors (R,) metres, for the points the pending propose returned."""
-        if self._proposed is None:
-            raise AskTellOrderError("TaskSearch: observe() was called without propose()")
-        positions, self._proposed = self._proposed, None
+    def tell(self, rewards: np.ndarray, errors_m: np.ndarray) -> None:
+        """Per-row rewards (R,) and object errors (R,) metres, for the points the pending ask returned."""
+        positions = self._take_told()
         self._update(np.ones(self.n_rows, dtype=bool), positions, rewards, errors_m)
 
     def prefeed(self, covered: np.ndarray, positions_m: np.ndarray, rewards: np.ndarray, errors_m: np.ndarray) -> None:
         """Learn from a rollout that ran before the task phase began (the grasp-success rollout).
 
-        covered: (R,) bool, rows that rollout visited at ``positions_m`` (R, 3). Each covered row's optimizer is
-        asked once; its x0 (the prior's point, which that rollout visited) is told the observed reward at once. Any
-        other answer is kept as that row's next point. Solved when every row was covered and under ``freeze_m``.
+        covered: (R,) bool, rows that rollout visited at ``positions_m`` (R, 3) metres. Each covered row's optimizer
+        is asked once; when the answer is the point that rollout visited, it is told the observed reward at once, and
+        any other answer is kept as that row's next point. Solved when every row was covered and under ``freeze_m``.
         """
-        if self._proposed is not None:
-            raise AskTellOrderError("TaskSearch: prefeed() while a propose() is pending")
+        if self.pending is not None:
+            raise AskTellOrderError("TaskSearch: prefeed() while an ask() is pending")
         cov = np.asarray(covered, dtype=bool)
         for i in np.flatnonzero(cov):
             if self._frozen[i] is not None:

@@ -3,10 +3,11 @@
 - ``MLPResidual`` (entry point ``mlp``): the paper's two-hidden-layer ReLU MLP mapping a prior waypoint (3,) to
   its correction eta (3,); ``fit(priors_m, solved_m)``, ``predict(waypoints_m)``, ``save(path)``,
   ``MLPResidual.load(path)``.
-- ``NotFittedError``, ``ModelFileError``: what ``predict``/``save`` before training and ``load`` of a bad file raise.
+- ``NotFittedError``, ``ModelFileError`` (from ``view_core.errors``): what ``predict``/``save`` before training and
+  ``load`` of a bad file raise.
 """
 
-from viewil_residual.errors import ModelFileError, NotFittedError
-from viewil_residual.mlp import MLPResidual
+from view_core.errors import ModelFileError, NotFittedError
+from viewil_residual.mlp import MLPParams, MLPResidual
 
-__all__ = ["MLPResidual", "ModelFileError", "NotFittedError"]
+__all__ = ["MLPParams", "MLPResidual", "ModelFileError", "NotFittedError"]

@@ -4,11 +4,8 @@ Architecture and training follow the paper (section 4.4 and the appendix "Residu
 -> 3 with ReLU, MSE loss, Adam, 100 epochs, and a step decay of the learning rate by the factor 0.15. Inputs (prior
 waypoints) and targets (solved - prior) are standardised per axis with statistics kept in the model.
 
-The paper's initial learning rate, 0.1, is not the default: on standardised inputs it trains, but worse. On the
-residual study's tanh distortion field (eta of 3-30 cm, ``view_core.noise.TanhField``), eight seeds each, the error
-left after correction averaged 19% of the original from 12 training waypoints with lr 0.1, against 7% with lr 0.01
-(worst runs 36% against 12%), and 8% against 6% from 50 waypoints with 1 cm noise on the solutions.
-``lr=0.1`` restores the paper's setting.
+The paper's initial learning rate, 0.1, is not the default (0.01; the measurement is in docs/decisions.md,
+``residual.lr``); ``lr=0.1`` restores the paper's setting.
 
 Schedule: the learning rate is multiplied by ``lr_decay`` every ``lr_decay_every`` epochs (at epoch 50 of 100 by
 default, so the second half fine-tunes at 0.15 x the rate). Every ``fit`` starts from freshly initialised weights:
@@ -23,20 +20,21 @@ from __future__ import annotations
 import errno
 import itertools
 import math
-import numbers
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
+from pydantic import Field
 from torch import nn
 
 from view_core.arrays import as_array
-from view_core.errors import ShapeError, SpecError
-from view_core.interfaces import Residual, Seed
-from viewil_residual.errors import ModelFileError, NotFittedError
+from view_core.checks import Seed, seed_sequence
+from view_core.errors import ModelFileError, NotFittedError, ShapeError
+from view_core.interfaces import Residual
+from view_core.params import Params
 
-__all__ = ["MLPResidual"]
+__all__ = ["MLPResidual", "MLPParams"]
 
 _FORMAT = "viewil_residual.mlp"
 _VERSION = 1
@@ -44,24 +42,16 @@ _DTYPE = torch.float64  # waypoints are metres with sub-millimetre detail; the n
 _STATS = ("x_mean", "x_std", "y_mean", "y_std")
 
 
-def _seed_sequence(seed: Seed) -> np.random.SeedSequence:
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    if isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0:
-        return np.random.SeedSequence(int(seed))
-    raise SpecError(f"MLPResidual.seed: expected an int >= 0 or a numpy SeedSequence, got {seed!r}", key="seed")
+class MLPParams(Params):
+    """``MLPResidual``'s hyper-parameters (the paper's appendix, but lr; docs/decisions.md, ``residual.*``)."""
 
-
-def _check_int(name: str, value: object, low: int) -> int:
-    if not (isinstance(value, numbers.Integral) and not isinstance(value, bool) and int(value) >= low):
-        raise SpecError(f"MLPResidual.{name}: expected an int >= {low}, got {value!r}", key=name)
-    return int(value)
-
-
-def _check_real(name: str, value: object, ok: bool, expected: str) -> float:
-    if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and ok):
-        raise SpecError(f"MLPResidual.{name}: expected {expected}, got {value!r}", key=name)
-    return float(value)
+    hidden: int = Field(64, ge=1, description="width of both hidden layers")
+    epochs: int = Field(100, ge=1, description="passes over the data")
+    lr: float = Field(0.01, gt=0, description="Adam's initial learning rate (the paper: 0.1)")
+    lr_decay: float = Field(0.15, gt=0, le=1, description="factor applied every lr_decay_every epochs")
+    lr_decay_every: int = Field(50, ge=1, description="epochs between two learning-rate decays")
+    batch_size: int = Field(16, ge=1, description="minibatch size")
+    weight_decay: float = Field(0.0, ge=0, description="Adam's L2 penalty")
 
 
 def _scale(std: np.ndarray) -> np.ndarray:
@@ -72,46 +62,22 @@ def _scale(std: np.ndarray) -> np.ndarray:
 class MLPResidual(Residual):
     """Residual Phi(waypoint) = eta, trained on (prior, solved) waypoint pairs; the corrected prior is prior + eta.
 
-    seed: int >= 0 or SeedSequence; hidden: width of both hidden layers; epochs: passes over the data;
-    lr: Adam's initial learning rate (0.01, see the module docstring for why not the paper's 0.1);
-    lr_decay: factor applied every ``lr_decay_every`` epochs (the paper's 0.15); batch_size: minibatch size
-    (16: a few solved tasks give 10-50 waypoints, so several steps per epoch); weight_decay: Adam's L2 penalty.
+    seed: int >= 0 or SeedSequence (weight initialisation and minibatch order). Parameters: ``MLPParams``.
     """
 
-    def __init__(
-        self,
-        *,
-        seed: Seed,
-        hidden: int = 64,
-        epochs: int = 100,
-        lr: float = 0.01,
-        lr_decay: float = 0.15,
-        lr_decay_every: int = 50,
-        batch_size: int = 16,
-        weight_decay: float = 0.0,
-    ) -> None:
-        self._seed = _seed_sequence(seed)
-        self.hidden = _check_int("hidden", hidden, 1)
-        self.epochs = _check_int("epochs", epochs, 1)
-        self.lr = _check_real("lr", lr, lr > 0, "a finite number > 0")
-        self.lr_decay = _check_real("lr_decay", lr_decay, 0 < lr_decay <= 1, "a number in (0, 1]")
-        self.lr_decay_every = _check_int("lr_decay_every", lr_decay_every, 1)
-        self.batch_size = _check_int("batch_size", batch_size, 1)
-        self.weight_decay = _check_real("weight_decay", weight_decay, weight_decay >= 0, "a finite number >= 0")
+    Params: ClassVar[type[MLPParams]] = MLPParams
+
+    def __init__(self, *, seed: Seed, **params: Any) -> None:
+        self._seed = seed_sequence(seed, owner="MLPResidual")
+        p = self.params = MLPParams.parse(self, params)
+        self.hidden, self.epochs, self.lr, self.batch_size = p.hidden, p.epochs, p.lr, p.batch_size
+        self.lr_decay, self.lr_decay_every, self.weight_decay = p.lr_decay, p.lr_decay_every, p.weight_decay
         self._net: nn.Sequential | None = None
         self._stats: dict[str, np.ndarray] = {}
 
     # construction ------------------------------------------------------------------------------------------------
     def hyperparameters(self) -> dict[str, Any]:
-        return {
-            "hidden": self.hidden,
-            "epochs": self.epochs,
-            "lr": self.lr,
-            "lr_decay": self.lr_decay,
-            "lr_decay_every": self.lr_decay_every,
-            "batch_size": self.batch_size,
-            "weight_decay": self.weight_decay,
-        }
+        return self.params.model_dump()
 
     def _build(self, generator: torch.Generator | None) -> nn.Sequential:
         """The network; with ``generator``, initialised as torch's nn.Linear would be, but from that generator."""
@@ -233,9 +199,9 @@ class MLPResidual(Residual):
     def _from_payload(cls, payload: Any) -> MLPResidual:
         if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
             found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
-            raise ValueError(f"format: expected {_FORMAT!r}, got {found!r}")
+            raise ShapeError(f"format: expected {_FORMAT!r}, got {found!r}")
         if payload.get("version") != _VERSION:
-            raise ValueError(f"version: expected {_VERSION}, got {payload.get('version')!r}")
+            raise ShapeError(f"version: expected {_VERSION}, got {payload.get('version')!r}")
         seed = payload["seed"]
         entropy = seed["entropy"]
         seq = np.random.SeedSequence(entropy, spawn_key=tuple(seed["spawn_key"]))
@@ -244,7 +210,7 @@ class MLPResidual(Residual):
         for key in _STATS:
             value = payload["stats"][key]
             if not isinstance(value, torch.Tensor) or tuple(value.shape) != (3,):
-                raise ValueError(f"stats.{key}: expected a (3,) tensor, got {value!r}")
+                raise ShapeError(f"stats.{key}: expected a (3,) tensor, got {value!r}")
             stats[key] = value.to(_DTYPE).numpy().copy()
         net = model._build(None)
         net.load_state_dict(payload["state_dict"], strict=True)  # checks names and shapes

@@ -6,7 +6,8 @@
 - ``ObjectState``: what ``PandaWorld.observe()`` reports about the cup.
 
 Coordinates are the robot base frame with the table top at z = 0. ``viewil_sim.rollout`` documents how a plan is
-executed, ``viewil_sim.demos`` how demonstrations are scripted and timed.
+executed, ``viewil_sim.demos`` how demonstrations are scripted and timed. Why each setting and constant is what it
+is, with the measurements: the ``sim.*`` and ``demo.*`` entries of docs/decisions.md.
 """
 
 from viewil_sim.config import TIME_STEP_S, SimConfig

@@ -56,7 +56,10 @@ class CameraRig:
         self._proj: Any = None
 
     def render(self, client: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(rgb, depth): (H, W, 3) uint8 and (H, W) float32 metres along the optical axis (TINY renderer, no GPU)."""
+        """(rgb, depth): (H, W, 3) uint8 and (H, W) float32 metres along the optical axis.
+
+        Drawn by pybullet's TINY renderer, on the CPU, so no GPU is needed (docs/decisions.md#sim.renderer).
+        """
         cam = self.camera
         if self._view is None:
             self._view = client.computeViewMatrix(self._eye, self._target, [0.0, 0.0, 1.0])

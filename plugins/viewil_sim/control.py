@@ -2,7 +2,7 @@
 
 Kept lean because it is the hot path of every rollout: the path is interpolated with numpy up front, IK runs once
 per ``ik_every_steps`` block (aimed at where the path is at the block's end, so the arm leads rather than lags), and
-contacts are queried only during guarded descents.
+contacts are queried only during guarded descents (docs/decisions.md#sim.ik_block_target).
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ from viewil_sim.panda import PandaArm
 
 __all__ = ["Driver", "segment_steps"]
 
-#: a guarded descent keeps watching the contact force this many blocks after its path ends (the arm still lags)
+#: a guarded descent keeps watching the contact force this many blocks after its path ends, because the arm still
+#: lags (docs/decisions.md#sim.guard_force_n)
 _GUARD_SETTLE_BLOCKS = 3
 #: closing fingers count as settled below this joint speed, m/s, for two checks in a row
 _FINGERS_STILL_MPS = 1e-3
@@ -96,7 +97,8 @@ class Driver:
         """Step with the arm's joint targets unchanged while the (already commanded) fingers close: until both have
         stopped (on the object, or at their stop) for two checks ``every`` steps apart, after at least ``min_s``, or
         for ``max_s`` at most. A position-controlled finger that has stopped against the object already presses
-        with its full force, so waiting longer only costs steps (a gripper reports "grasp done" the same way).
+        with its full force, so waiting longer only costs steps (a gripper reports "grasp done" the same way;
+        docs/decisions.md#sim.close_s).
         """
         n_max, n_min = round(max_s / TIME_STEP_S), round(min_s / TIME_STEP_S)
         done, still = 0, 0

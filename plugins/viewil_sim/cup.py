@@ -1,9 +1,9 @@
 """The manipulated object: a red solid cylinder ("cup"), generated as URDF from its dimensions.
 
-pybullet_data's mug is 8.8 cm wide and does not fit the Panda's 8 cm opening; a cylinder 10 cm tall of 0.15 kg
-with lateral friction 1.0 is graspable (SIM-NOTES, calibrated at r = 3 cm). The default r = 2.5 cm is a 5 cm
-espresso cup with room for the fingers (``SimConfig.cup_radius_m`` gives the numbers). Its base position is its
-centre (inertial origin = mesh origin), so it rests at z = height / 2 on the table top (z = 0).
+A cylinder rather than pybullet_data's mug, which does not fit the Panda's 8 cm opening
+(docs/decisions.md#sim.cup_shape). The defaults are ``SimConfig``'s calibrated graspable cup, a 5 cm espresso cup
+(docs/decisions.md#sim.cup_radius_m, docs/decisions.md#sim.cup_friction). Its base position is its centre
+(inertial origin = mesh origin), so it rests at z = height / 2 on the table top (z = 0).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ TAG = "cup"
 
 @dataclass(frozen=True, kw_only=True)
 class CupSpec:
-    """radius_m, height_m: cylinder size; mass_kg; friction: lateral friction; rgba: colour, (4,) in [0, 1]."""
+    """radius_m, height_m: cylinder size, metres; mass_kg; friction: lateral friction; rgba: colour, (4,) in [0, 1]."""
 
     radius_m: float = 0.025
     height_m: float = 0.10

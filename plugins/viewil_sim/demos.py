@@ -1,30 +1,28 @@
 """Scripted ("teleoperated") demonstrations, executed physically by the same arm and recorded at ``demo_hz``.
 
 Each script is a few commanded waypoints visited in straight lines at one constant speed, so the hand path is
-piecewise linear in space *and* time and SQUISH-E's time-synchronised distance finds exactly the script's waypoints:
+piecewise linear in space *and* time and SQUISH-E's time-synchronised distance finds exactly the script's waypoints
+(docs/decisions.md#demo.script_shape):
 
 - pick: start -> grasp -> lifted 15 cm;
-- push: start -> grasp -> the held cup slid over the table to a goal 10-20 cm away, the hand rising 0.5 cm on the
-  way: the cup starts the slide on the table and is unloaded over it (it ends held ~0.5 cm up, leaving 1.5 cm of the
-  core's 2 cm "on the table" for a noisy end height). Dragged under load, the friction at its base swings it about
-  the pinch axis (two finger contacts make a hinge); on the smooth table (``table_friction`` 0.4) a 0.5 cm rise keeps
-  every demo upright, and a rise of 0 tipped one;
+- push: start -> grasp -> the held cup slid over the table to a goal 10-20 cm away, the hand rising ``PUSH_RISE_M``
+  on the way, so the cup starts the slide on the table and is unloaded over it: dragged under load, the friction at
+  its base swings it about the pinch axis and tips it (docs/decisions.md#demo.push_rise_m);
 - move: start -> grasp -> apex (15 cm up, halfway to the goal) -> place at a goal 15-30 cm away, released.
 
 The start hovers behind the cup (same y, so the open fingers straddle it all the way down, 5-10 cm nearer the robot,
-30-38 cm up), its fingers pre-shaped to 1 cm outside the cup on each side (as an operator would); the grasp point is
-the cup's centre raised by ``grasp_height_m`` (the palm clears the rim).
-``demo_samples`` samples are shared among the segments in proportion to their lengths (at least 6 each), so the hand
-moves at one speed throughout (~0.22 m/s for a pick, up to ~0.37 m/s for a long move).
+30-38 cm up), its fingers pre-shaped to ``PRESHAPE_CLEARANCE_M`` outside the cup on each side, as an operator would
+(docs/decisions.md#demo.start_pose); the grasp point is the cup's centre raised by ``grasp_height_m`` (the palm clears
+the rim). ``demo_samples`` samples are shared among the segments in proportion to their lengths (at least
+``MIN_INTERVALS`` each), so the hand moves at one speed throughout.
 
 Timing around the grasp, on the physics grid (12 steps per sample at 20 Hz): the close command goes out one step
-after sample g-1 and the commanded hand arrives eight steps before sample g, so the fingers (1 cm to travel at
-0.2 m/s from the pre-shape) touch the cup after the hand has stopped and just before sample g. Sample g is then the
-first contact frame, with the gripper reading 1, and the lift starts right at it. The 33 ms dwell is too short to
-make a corner of its own (its synchronised-distance error is < 1 cm). At a release (move's last sample) the open
-command is issued at the final sample itself: it reads gripper 0 while the fingers still touch, so the last contact
-frame is the final sample. The recording ends there; unrecorded, the fingers open, the hand retreats 10 cm and the
-cup settles.
+after sample g-1 and the commanded hand arrives ``ARRIVE_EARLY_STEPS`` (8) steps before sample g, so the fingers
+touch the cup after the hand has stopped and just before sample g. Sample g is then the first contact frame, with
+the gripper reading 1, and the lift starts right at it; the dwell is too short to make a corner of its own
+(docs/decisions.md#demo.arrive_early_steps). At a release (move's last sample) the open command is issued at the
+final sample itself: it reads gripper 0 while the fingers still touch, so the last contact frame is the final sample.
+The recording ends there; unrecorded, the fingers open, the hand retreats ``retreat_height_m`` and the cup settles.
 """
 
 from __future__ import annotations
@@ -42,7 +40,7 @@ from viewil_sim.stage import Stage
 __all__ = ["Script", "make_script", "record", "CUP_REGION", "GOAL_REGION", "allocate_intervals"]
 
 #: (x_lo, x_hi, y_lo, y_hi), metres: where scenes put the cup and where goals may lie. Inside the workspace with room
-#: for the start behind the cup, and reachable top-down everywhere (the hand settles within 1 mm there)
+#: for the start behind the cup, and reachable top-down everywhere (docs/decisions.md#sim.cup_region)
 CUP_REGION = (0.40, 0.60, -0.20, 0.20)
 GOAL_REGION = (0.35, 0.65, -0.28, 0.28)
 LIFT_M = 0.15
@@ -50,15 +48,17 @@ PUSH_DISTANCE_M = (0.10, 0.20)
 MOVE_DISTANCE_M = (0.15, 0.30)
 #: the place point sits this much above the grasp height, so the cup is set down rather than pressed into the table
 PLACE_CLEARANCE_M = 0.003
-#: the push ends this much above the grasp height (see the module docstring; 1 cm before the smooth table)
+#: the push ends this much above the grasp height, metres (docs/decisions.md#demo.push_rise_m)
 PUSH_RISE_M = 0.005
 START_BACK_M = (0.05, 0.10)
 START_Z_M = (0.30, 0.38)
 MIN_INTERVALS = 6
-#: physics steps the hand waits at the grasp point while the fingers close (keeps the lift after the first contact)
+#: physics steps the hand waits at the grasp point while the fingers close, so the lift starts after the first contact
+#: (docs/decisions.md#demo.arrive_early_steps)
 ARRIVE_EARLY_STEPS = 8
-#: the demonstrator pre-shapes the open fingers to this far outside the cup on each side, so closing always takes
-#: the same 1 cm of finger travel (50 ms at 0.2 m/s), whatever the cup's radius: the grasp timing below relies on it
+#: the demonstrator pre-shapes the open fingers to this far outside the cup on each side, metres, so closing always
+#: takes the same finger travel whatever the cup's radius; the grasp timing relies on it
+#: (docs/decisions.md#demo.preshape_clearance_m)
 PRESHAPE_CLEARANCE_M = 0.01
 #: before recording the arm waits this long at the start so the first samples are at rest
 PRE_ROLL_S = 0.3

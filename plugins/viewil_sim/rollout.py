@@ -2,23 +2,24 @@
 
 From wherever the hand is (home after a reset), for each waypoint i, clipped into the workspace:
 - the gripper goes open -> closed at i (a grasp): straight to a pre-grasp ``pregrasp_height_m`` above it, a guarded
-  vertical descent (stops when the robot-cup contact force exceeds ``guard_force_n``), close (until the fingers stop,
-  within ``close_min_s`` to ``close_s``);
+  vertical descent (stops when the robot-cup contact force exceeds ``guard_force_n``), close with the arm frozen where
+  it stopped (until the fingers stop, within ``close_min_s`` to ``close_s``);
 - it goes closed -> open at i (a release): straight to it, open for ``open_s``, retreat straight up
   ``retreat_height_m`` so the fingers do not drag the cup, and hold still ``settle_s``;
 - otherwise straight to it.
-While the fingers hold the cup, no target takes the hand lower than where the cup would clear the table by
+
+While the fingers hold the cup, no target takes the hand below the carry floor, where the cup clears the table by
 ``carry_clearance_m`` (the grasp's hand height minus how far the cup then stood above its resting height, plus the
-clearance): a compliant arm would stop there too, pressing a held cup into the table only squeezes it out of the
-fingers, and dragging it over the table tips it. So a noisy waypoint below the table carries the cup just over the
-table top, and a release there sets it down. Leaving a grasp whose hand stands below that floor (the cup still on the
-table, often pressed into it by the palm on its rim), the hand first rises straight to the floor: dragged while
-pressed, the cup's base friction swings it about the pinch axis and tips it.
+clearance): pressing a held cup into the table only squeezes it out of the fingers, so a noisy waypoint below the
+table carries the cup just over the table top, and a release there sets it down
+(docs/decisions.md#sim.carry_clearance_m). A hand leaving a grasp below that floor first rises straight to it, since
+a cup dragged while pressed into the table tips (docs/decisions.md#sim.rise_to_carry_floor).
+
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
-gripper action (for a release, after the retreat and the settle: a cup that tips once the fingers leave it, even
-slowly, must show in the sample, or an explorer would accept a placement that then falls over): hand position, cup
-position and pixel, holding. After the last one the hand holds still for ``settle_s`` (unless that one was a
-release, which already did) and the final cup state is read.
+gripper action: hand position, cup position and pixel, holding. A release is sampled after the retreat and the
+settle, so a cup that tips once the fingers leave it shows in the sample (docs/decisions.md#sim.settle_s). After the
+last waypoint the hand holds still for ``settle_s`` (unless it was a release, which already did) and the final cup
+state is read.
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
                 if drv.descend(above, target, body=stage.cup, guard_n=cfg.guard_force_n):
                     guard_stops.append(i)
                 # close with the arm held where it stopped: creeping on under IK would press the cup into the table
+                # (docs/decisions.md#sim.freeze_while_closing)
                 arm.freeze()
                 arm.set_gripper(closed=True)
                 drv.close_fingers(max_s=cfg.close_s, min_s=cfg.close_min_s)

@@ -30,10 +30,10 @@ UPRIGHT_DEG = 20.0
 _FALLEN_Z_M = -0.05
 _FLUNG_Z_M = 1.0
 #: a pinch holds the cup when its centre lies within the fingers' reach of the grasp point: horizontally within
-#: radius + this, vertically within half its height + this (the fingertips are ~1.1 cm below the grasp point)
+#: radius + this, vertically within half its height + this (sized to the fingertips: docs/decisions.md#sim.hold_slack_m)
 _HOLD_SLACK_M = 0.015
-#: pybullet loads a URDF cylinder as a convex hull whose collision margin makes it rest ~1 mm above its nominal
-#: height; spawning it there keeps it from popping up in the first steps
+#: pybullet loads a URDF cylinder as a convex hull whose collision margin makes it rest this far above its nominal
+#: height; spawning it there keeps it from popping up in the first steps (docs/decisions.md#sim.spawn_clearance_m)
 _SPAWN_CLEARANCE_M = 0.001
 
 
@@ -55,9 +55,14 @@ class Stage:
     """One pybullet world: plane, table, Panda, and the cup (removed and re-loaded at every reset)."""
 
     def __init__(self, cfg: SimConfig, rig: CameraRig) -> None:
-        import pybullet
-        import pybullet_data
-        from pybullet_utils.bullet_client import BulletClient
+        try:
+            import pybullet
+            import pybullet_data
+            from pybullet_utils.bullet_client import BulletClient
+        except ModuleNotFoundError as exc:
+            raise ModuleNotFoundError(
+                f"the simulated world needs pybullet ({exc}): pip install 'viewil[sim]'", name=exc.name
+            ) from exc
 
         self.cfg = cfg
         self.rig = rig
@@ -102,8 +107,8 @@ class Stage:
     def place(self, position_m: np.ndarray, yaw_rad: float) -> None:
         """Arm to the ready pose, and a freshly loaded cup standing on the table at ``position_m``'s x, y.
 
-        Re-loading (rather than moving) the cup is what makes rollouts history-free: resetting poses alone left
-        solver state behind and only ~2/3 of repeated rollouts matched a fresh world (SIM-NOTES).
+        Re-loading (rather than moving) the cup is what makes rollouts history-free: resetting poses alone leaves
+        solver state behind (docs/decisions.md#sim.cup_reload).
         """
         c = self.client
         if self.cup is not None:

@@ -18,9 +18,8 @@ from viewil_sim.stage import ObjectState, Stage
 
 __all__ = ["PandaWorld", "WORKSPACE_LOWER_M", "WORKSPACE_UPPER_M", "HOME_POSITION_M", "DEFAULT_CUP_XY_M"]
 
-#: reachable top-down hand positions over the table (table top z = 0). Measured: the hand settles within 0.1 mm of
-#: any point inside, except ~7 mm short at the far top corners (x 0.68, |y| 0.32, z 0.40); beyond x = 0.7 at the top,
-#: or |y| = 0.35 at x = 0.7, the error grows to 3-5 cm. Below z = 0.01 the fingers hit the table.
+#: reachable top-down hand positions over the table, metres (table top z = 0); below z = 0.01 the fingers hit the
+#: table (docs/decisions.md#sim.workspace)
 WORKSPACE_LOWER_M = (0.30, -0.32, 0.01)
 WORKSPACE_UPPER_M = (0.68, 0.32, 0.40)
 #: the grasp target at the ready joints (measured once; ``home_position_m`` is this, independent of a connection)
@@ -38,12 +37,14 @@ class PandaWorld(Robot, Demonstrator):
     ``close()``) raises RobotNotConnectedError. The simulation is deterministic: the same scene and plan give
     bit-identical results whatever ran before.
 
-    Keyword parameters: those of ``viewil_sim.config.SimConfig`` (speed_mps=0.4, ik_every_steps=4,
-    finger_force_n=40, guard_force_n=10, image_width_px=320, image_height_px=240, ...). Construction does no I/O.
+    Parameters: ``viewil_sim.config.SimConfig`` (speed_mps=0.4, ik_every_steps=4, finger_force_n=40,
+    guard_force_n=10, image_width_px=320, image_height_px=240, ...). Construction does no I/O.
     """
 
+    Params = SimConfig
+
     def __init__(self, **params: Any) -> None:
-        self.config = SimConfig(**params)
+        self.config = SimConfig.parse(self, params)
         cfg = self.config
         self._rig = CameraRig(
             width_px=cfg.image_width_px,
@@ -130,7 +131,10 @@ class PandaWorld(Robot, Demonstrator):
         at ``render_hz`` when ``render``. ``info`` also lists ``guard_stops`` (grasp rows whose descent the contact
         guard cut short), ``final_tilt_deg`` and ``final_holding`` (after settling).
         """
-        return execute_plan(self._live("execute"), plan, self._workspace, render=render)
+        stage = self._live("execute")
+        if not isinstance(plan, Plan):
+            raise ShapeError(f"PandaWorld.execute: expected a view_core Plan, got {type(plan).__name__}")
+        return execute_plan(stage, plan, self._workspace, render=render)
 
     def hand_position_m(self) -> np.ndarray:
         """(3,) where the end effector is now, metres."""
@@ -164,7 +168,7 @@ class PandaWorld(Robot, Demonstrator):
         """The cup uniform over x 0.40-0.60, y -0.20-0.20 m, standing on the table.
 
         The same region serves every task: from anywhere in it the start, the grasp and goals 10-30 cm away stay
-        reachable.
+        reachable (docs/decisions.md#sim.cup_region).
         """
         if task not in _TASKS:
             raise ShapeError(f"sample_scene: task must be one of pick, push, move; got {task!r}")

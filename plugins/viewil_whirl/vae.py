@@ -5,19 +5,16 @@ Architecture: four linear layers, ``d -> hidden -> 2 * latent`` (encoder: mean a
 learned standard deviation per coordinate for p(x | z) = N(decoder(z), sigma^2). The loss is the negative ELBO with
 a weight on the KL term: Gaussian reconstruction NLL + kl_weight * KL(q(z | x) || N(0, I)).
 
-Why the decoder has a learned sigma and samples carry it: WHIRL refits on ~10 elites; a VAE with a deterministic
-decoder fitted to ten points with a KL term collapses towards their mean, and its samples stop exploring. With a
-Gaussian decoder the model's samples, ``decoder(z) + sigma * eps`` with z, eps ~ N(0, I), keep the elites' spread
-(the latent part carries what structure ten points show, sigma the rest), so the search narrows as the elites
-agree and stays wide where they do not, as a sampling policy should.
+Samples are ``decoder(z) + sigma * eps`` with z, eps ~ N(0, I): fitted to WHIRL's ~10 elites, a deterministic decoder
+would collapse towards their mean and stop exploring, while the learned sigma keeps the elites' spread, so the search
+narrows where they agree and stays wide where they do not (docs/decisions.md#vae.learned_sigma).
 
 Data are standardised per coordinate by the training set's mean and std, the std floored at ``min_std_m`` (a
-coordinate on which every elite agrees, e.g. pinned at a workspace wall, must not divide by zero), and sigma is
-floored at ``min_std_m`` in metres, so agreeing elites narrow the search to that floor, never to nothing.
+coordinate on which every elite agrees must not divide by zero), and sigma is floored at ``min_std_m`` in metres, so
+agreeing elites narrow the search to that floor, never to nothing (docs/decisions.md#whirl.min_std_m).
 
 Before its first fit a model is a *prior* (``CorrectionVAE.prior``): decoder output zero, sigma = 1 on the scale
-``std_m``, so its samples are exactly N(0, std_m^2 I) — the initial spread is stated, not an accident of
-random weights.
+``std_m``, so its samples are exactly N(0, std_m^2 I) (docs/decisions.md#vae.prior_model).
 
 Randomness (weight initialisation, reparameterisation noise, samples) comes only from the ``torch.Generator``
 passed in; torch's global state and thread settings are never touched. Every fit starts from fresh weights.
@@ -36,8 +33,8 @@ from view_core.errors import ShapeError
 
 __all__ = ["CorrectionVAE"]
 
-_DTYPE = torch.float64  # corrections are metres with millimetre detail; the network is tiny, so float64 is free
-_LOGVAR_RANGE = (-12.0, 6.0)  # q(z | x) log-variance clamp: keeps exp() finite on a few epochs of full-batch Adam
+_DTYPE = torch.float64  # mm detail in metres; the network is tiny, so float64 is free (docs/decisions.md#vae.float64)
+_LOGVAR_RANGE = (-12.0, 6.0)  # q(z | x) log-variance clamp, keeps exp() finite (docs/decisions.md#vae.logvar_clamp)
 
 
 def _linear(fan_in: int, fan_out: int, generator: torch.Generator) -> nn.Linear:
@@ -135,8 +132,8 @@ class CorrectionVAE(nn.Module):
         self.load_state_dict(fresh.state_dict())
         self._set_scale(x.mean(axis=0), np.maximum(x.std(axis=0), min_std_m), min_std_m)
         xt = torch.from_numpy((x - self.centre_m) / self.scale_m)
-        # one draw for every step's reparameterisation noise; foreach Adam: a step is a few fused ops, not ~10 per
-        # parameter tensor (the network is so small that dispatch, not arithmetic, is the cost)
+        # one draw for every step's reparameterisation noise, and foreach Adam: the network is so small that dispatch,
+        # not arithmetic, is the cost (docs/decisions.md#vae.fit_loop)
         eps = torch.randn((epochs, x.shape[0], self.latent_dim), generator=generator, dtype=_DTYPE)
         opt = torch.optim.Adam(self.parameters(), lr=lr, foreach=True)
         rec = kl = loss = torch.zeros((), dtype=_DTYPE)

@@ -18,13 +18,17 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from fake_world import FakeWorld
+from pydantic import Field
 
+from view_core.campaign.rows import TrialRow
 from view_core.config import LearnConfig
 from view_core.interfaces import Residual
 from view_core.learn import RolloutRecord, TrialResult
+from view_core.params import Params
 
 FAKE_TRIAL = "campaign_fakes:fake_trial"
 FAKE_ROBOT = "campaign_fakes:fake_robot"
@@ -50,6 +54,23 @@ def fake_robot(config: LearnConfig, registry: Any) -> FakeRobot:
     return FakeRobot()
 
 
+class CountingWorld(FakeWorld):
+    """The analytic fake world, counting the demonstrations recorded on it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.demos = 0
+
+    def demonstrate(self, task: Any, scene: Any, rng: np.random.Generator) -> Any:
+        self.demos += 1
+        return super().demonstrate(task, scene, rng)
+
+
+def counting_world(config: LearnConfig, registry: Any) -> CountingWorld:
+    """A robot factory for the real trial function: a CountingWorld whatever the config names."""
+    return CountingWorld()
+
+
 def _marker(params: dict[str, Any], seed: int, tag: str) -> Path:
     return Path(params["marker_dir"]) / f"{tag}-{seed}"
 
@@ -61,8 +82,13 @@ def _busy(seconds: float) -> None:
         x += 1.0
 
 
-def fake_trial(config: LearnConfig, seed: int, *, registry: Any = None, robot: FakeRobot | None = None) -> TrialResult:
-    """Rollouts and success drawn from ``seed`` and the noise level; bit-identical for the same (config, seed)."""
+def fake_trial(
+    config: LearnConfig, seed: int, *, registry: Any = None, robot: FakeRobot | None = None, demos: Any = None
+) -> TrialResult:
+    """Rollouts and success drawn from ``seed`` and the noise level; bit-identical for the same (config, seed).
+
+    ``demos``: the worker's DemoCache, which it passes with the robot (nothing is demonstrated here).
+    """
     params = config.explorer_params
     behaviour = params.get("behaviour", "ok")
     if behaviour == "raise":
@@ -134,8 +160,14 @@ def fake_trial(config: LearnConfig, seed: int, *, registry: Any = None, robot: F
     )
 
 
+class FakeResidualParams(Params):
+    scale: float = Field(1.0, gt=0.0, description="multiplies the learned offset")
+
+
 class FakeResidual(Residual):
     """A residual that learns the mean offset (solved - prior) and saves it as JSON; records what it was fitted on."""
+
+    Params: ClassVar[type[FakeResidualParams]] = FakeResidualParams
 
     def __init__(self, *, seed: int, scale: float = 1.0) -> None:
         self.seed = seed
@@ -174,3 +206,55 @@ def fake_registry() -> Any:
 def not_a_trial(config: LearnConfig, seed: int, **kwargs: Any) -> int:
     """A trial function that returns the wrong thing."""
     return 42
+
+
+def partial_trial(config: LearnConfig, seed: int, **kwargs: Any) -> dict[str, Any]:
+    """A trial function that returns a dict lacking most of TrialResult's fields."""
+    return {"success": True, "rollouts": 3}
+
+
+def dict_trial(config: LearnConfig, seed: int, **kwargs: Any) -> dict[str, Any]:
+    """``fake_trial``'s result as a dict (``TrialResult.to_dict()``), as a trial function may return it."""
+    return fake_trial(config, seed).to_dict()
+
+
+def trial_row(**fields: Any) -> TrialRow:
+    """A ``trials`` row of a done trial, with ``fields`` replacing the defaults (for tests of readers)."""
+    base: dict[str, Any] = {
+        "id": 1,
+        "campaign_id": 1,
+        "run_id": 1,
+        "key": "main/v/task=pick/0000",
+        "stage": "main",
+        "variant": "v",
+        "label": "v",
+        "task": "pick",
+        "noise_model": "gaussian",
+        "noise_std_m": 0.15,
+        "compressor": "squishe",
+        "explorer": "view",
+        "residual": None,
+        "cell_json": '{"task": "pick"}',
+        "trial_index": 0,
+        "seed": 0,
+        "config_hash": "0" * 16,
+        "config_json": "{}",
+        "status": "done",
+        "success": 1,
+        "rollouts": 1,
+        "grasp_rollouts": 1,
+        "task_rollouts": 0,
+        "waypoints": 4,
+        "explorer_done": 1,
+        "physics_success": 1,
+        "physics_reason": "",
+        "object_lost_rollouts": 0,
+        "wall_s": 1.0,
+        "attempts": 1,
+        "node": "n",
+        "worker_pid": 1,
+        "error": None,
+        "waypoints_json": None,
+        "finished_at": 0.0,
+    }
+    return TrialRow(**{**base, **fields})

@@ -3,6 +3,7 @@ import json
 
 import pytest
 from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL
+from plugin_fakes import FAKE_PLUGINS_TOML, write_distribution
 
 from view_core.cli import main
 
@@ -113,6 +114,68 @@ def test_an_unknown_plugin_is_reported_with_the_available_ones(tmp_path, capsys)
     assert run(path, tmp_path / "r.db") == 2
     err = capsys.readouterr().err
     assert "variants.prior.explorer: unknown explorer 'priors'; available:" in err and "unified-bo" in err
+
+
+FAKE_SPEC = f"""
+[campaign]
+name = "fakes"
+trials = 2
+
+[base]
+{FAKE_PLUGINS_TOML}{{base}}
+
+[axes]
+task = ["pick", "push"]
+
+[variants.v]
+{{variant}}
+"""
+
+
+@pytest.fixture
+def fake_plugins(tmp_path, monkeypatch):
+    """The fake plugins installed as a distribution, as the CLI's own Registry() finds third-party plugins."""
+    monkeypatch.syspath_prepend(str(write_distribution(tmp_path / "dist")))
+
+
+def test_a_spec_of_the_fake_plugins_runs(fake_plugins, tmp_path, capsys):
+    path = tmp_path / "fakes.toml"
+    path.write_text(FAKE_SPEC.format(base="", variant="explorer_params = { patience = 2, sleep_s = 0.0 }"))
+    assert run(path, tmp_path / "r.db", "--no-progress") == 0
+    assert "4 done, 0 failed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("base", "variant", "where"),
+    [
+        ("", 'robot_params = { chain = "yes" }', "variants.v.robot_params: robot 'fake-world'.chain"),
+        ("compressor_params = { stride_samples = 0 }", "", "base.compressor_params: compressor 'keep-every-k'.stride"),
+        ("", "explorer_params = { patience = 0 }", "variants.v.explorer_params: explorer 'fake'.patience"),
+        (
+            "",
+            "explorer_params = { sampler_params = { temperature = -1.0 } }",
+            "variants.v.explorer_params.sampler: sampler 'fake'.temperature",
+        ),
+        ("", 'residual = "fake"\nresidual_path = "/nonexistent/r.json"', "variants.v.residual_path: no such model"),
+    ],
+    ids=["robot", "compressor", "explorer", "sampler", "residual"],
+)
+def test_a_bad_plugin_value_is_rejected_before_the_first_trial(fake_plugins, tmp_path, capsys, base, variant, where):
+    path = tmp_path / "bad.toml"
+    path.write_text(FAKE_SPEC.format(base=base, variant=variant))
+    db = tmp_path / "r.db"
+    assert run(path, db) == 2
+    assert f"{path}: {where}" in capsys.readouterr().err
+    assert not db.exists()  # nothing ran: the database is created by the first stage
+
+
+def test_the_residual_stage_parameters_are_checked_before_training(fake_plugins, tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    tail = '\n[residual]\nplugin = "fake"\nparams = { scale = 0.0 }\ntrain_variant = "v"\n'
+    path.write_text(FAKE_SPEC.format(base="", variant="") + tail)
+    assert run(path, tmp_path / "r.db") == 2
+    assert f"{path}: residual.params: residual 'fake'.scale" in capsys.readouterr().err
+    assert not (tmp_path / "r.db").exists()
 
 
 def test_bad_arguments(spec_path, tmp_path, capsys):

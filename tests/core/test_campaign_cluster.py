@@ -76,6 +76,6 @@ def test_a_node_killed_mid_campaign_loses_no_trial(cluster, tmp_path):
     with ResultStore(db) as store:
         rows = store.trials()
         assert store.integrity_check() == "ok"
-    assert len(rows) == len({r["key"] for r in rows}) == 24
-    assert len({r["node"] for r in rows}) == 2  # trials ran on both nodes
-    assert any(r["attempts"] > 1 for r in rows)  # the trials in flight on the dead node ran again elsewhere
+    assert len(rows) == len({r.key for r in rows}) == 24
+    assert len({r.node for r in rows}) == 2  # trials ran on both nodes
+    assert any(r.attempts > 1 for r in rows)  # the trials in flight on the dead node ran again elsewhere

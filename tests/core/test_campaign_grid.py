@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from view_core.campaign import count_trials, expand, expand_training, parse_spec, trial_seed
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 
 SPEC = """
 [campaign]
@@ -128,7 +128,7 @@ explorer_params = { sampler = "uniform" }
 
 
 def test_residual_variants_need_the_trained_model():
-    with pytest.raises(SpecError, match="run the training stage first"):
+    with pytest.raises(ConfigError, match="run the training stage first"):
         expand(spec())
 
 

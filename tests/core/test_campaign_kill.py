@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL
+from plugin_fakes import write_distribution
 
 from view_core.campaign import SerialBackend, parse_spec, ray_temp_dir, run_campaign
 
@@ -27,9 +28,16 @@ trials = 16
 task = ["pick", "push", "move"]
 
 [variants.view]
-explorer = "view"
+explorer = "fake"
 explorer_params = { sleep_s = 0.04 }
 """
+#: the fake explorer (its parameters are the fake trial's behaviour) as an installed distribution, for the drivers
+_DIST: list[str] = []
+
+
+@pytest.fixture(autouse=True, scope="module")
+def fake_plugins(tmp_path_factory):
+    _DIST[:] = [str(write_distribution(tmp_path_factory.mktemp("dist")))]
 
 
 def driver(spec: Path, db: Path, *extra: str) -> list[str]:
@@ -53,7 +61,8 @@ def driver(spec: Path, db: Path, *extra: str) -> list[str]:
 
 def env() -> dict[str, str]:
     old = os.environ.get("PYTHONPATH")
-    return {**os.environ, "PYTHONPATH": FAKES_DIR + (os.pathsep + old if old else ""), "OMP_NUM_THREADS": "1"}
+    path = os.pathsep.join([FAKES_DIR, *_DIST, *([old] if old else [])])
+    return {**os.environ, "PYTHONPATH": path, "OMP_NUM_THREADS": "1"}
 
 
 def count(db: Path) -> int:

@@ -64,10 +64,9 @@ def table(db):
     """Everything a trial computed (not where or how fast it ran)."""
     with ResultStore(db) as store:
         trials = [
-            (t["key"], t["seed"], t["status"], t["success"], t["rollouts"], t["grasp_rollouts"], t["waypoints_json"])
-            for t in store.trials()
+            (t.key, t.seed, t.status, t.success, t.rollouts, t.grasp_rollouts, t.waypoints_json) for t in store.trials()
         ]
-        rollouts = [(r["key"], r["idx"], r["score"], r["rewards_json"]) for r in store.rollouts()]
+        rollouts = [(r.key, r.idx, r.score, r.rewards_json) for r in store.rollouts()]
     return trials, rollouts
 
 
@@ -84,7 +83,7 @@ def test_serial_and_ray_give_the_same_table(ray_instance, tmp_path):
     assert table(tmp_path / "serial.db") == table(tmp_path / "ray.db")
     with ResultStore(tmp_path / "ray.db") as store:
         (run,) = store.runs(1)
-        assert run["backend"] == "ray" and run["workers"] == 3
+        assert run.backend == "ray" and run.workers == 3
 
 
 def test_a_raising_trial_is_retried_on_another_actor_then_failed(ray_instance, tmp_path):
@@ -92,12 +91,12 @@ def test_a_raising_trial_is_retried_on_another_actor_then_failed(ray_instance, t
     summary = run_campaign(parse_spec(text), backend=ray_backend(2), db_path=tmp_path / "r.db")
     assert (summary.done, summary.failed) == (4, 4)
     with ResultStore(tmp_path / "r.db") as store:
-        failed = [t for t in store.trials() if t["status"] == "failed"]
+        failed = [t for t in store.trials() if t.status == "failed"]
     for t in failed:
-        assert t["attempts"] == 2 and t["variant"] == "bad"
-        heads = t["error"].split("\n--- last attempt ---\n")[0].split("; attempt")
+        assert t.attempts == 2 and t.variant == "bad"
+        heads = t.error.split("\n--- last attempt ---\n")[0].split("; attempt")
         where = [h.split("(", 1)[1].split(")", 1)[0] for h in heads]
-        assert len(where) == 2 and where[0] != where[1], t["error"]  # the retry ran on the other actor
+        assert len(where) == 2 and where[0] != where[1], t.error  # the retry ran on the other actor
 
 
 def test_a_hanging_trial_is_timed_out_and_its_actor_replaced(ray_instance, tmp_path):
@@ -110,8 +109,8 @@ def test_a_hanging_trial_is_timed_out_and_its_actor_replaced(ray_instance, tmp_p
     assert backend.replaced >= 8  # every timed-out attempt killed its actor (4 trials x 2 attempts)
     with ResultStore(tmp_path / "r.db") as store:
         for t in store.trials():
-            if t["variant"] == "hang":
-                assert t["attempts"] == 2 and "TrialTimeout: trial timed out after 2 s" in t["error"]
+            if t.variant == "hang":
+                assert t.attempts == 2 and "TrialTimeout: trial timed out after 2 s" in t.error
 
 
 def test_a_dead_actor_is_replaced_and_its_trial_retried(ray_instance, tmp_path):
@@ -125,9 +124,9 @@ def test_a_dead_actor_is_replaced_and_its_trial_retried(ray_instance, tmp_path):
     assert (summary.done, summary.failed) == (8, 0)
     assert backend.replaced >= 4
     with ResultStore(tmp_path / "r.db") as store:
-        attempts = {t["variant"]: set() for t in store.trials()}
+        attempts = {t.variant: set() for t in store.trials()}
         for t in store.trials():
-            attempts[t["variant"]].add(t["attempts"])
+            attempts[t.variant].add(t.attempts)
     assert attempts == {"view": {1}, "die": {2}}
 
 
@@ -149,9 +148,9 @@ def test_the_trained_residual_is_shipped_to_the_workers(ray_instance, tmp_path):
     assert summary.stages["train"].done == 4 and summary.stages["main"].done == 8
     with ResultStore(db) as store:
         (art,) = store.artifacts(1)
-        res = [t for t in store.trials(stage="main") if t["variant"] == "res"]
+        res = [t for t in store.trials(stage="main") if t.variant == "res"]
     for t in res:
-        assert json.loads(t["config_json"])["residual_path"] == art["path"]
-        local = t["physics_reason"].split("residual ", 1)[1]
+        assert json.loads(t.config_json)["residual_path"] == art.path
+        local = t.physics_reason.split("residual ", 1)[1]
         # the worker loaded its own copy, named by content, as a worker on another node would have to
-        assert local != art["path"] and art["sha256"][:16] in local
+        assert local != art.path and art.sha256[:16] in local

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_registry
+from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_registry, trial_row
 
 from view_core.campaign import CampaignError, ResultStore, SerialBackend, parse_spec, run_campaign
 from view_core.campaign.residual import training_pairs
@@ -53,17 +53,17 @@ def test_train_fit_save_then_evaluate_with_and_without(tmp_path):
     assert meta["pairs"] == 3 * meta["used"]  # four waypoints per fake trial, the start left out
     with ResultStore(db) as store:
         (art,) = store.artifacts(1)
-        path = Path(art["path"])
+        path = Path(art.path)
         assert path.parent == (tmp_path / "run" / "residual").resolve() and path.exists()
         assert json.loads(path.read_text())["fake_residual"] == pytest.approx(meta["stats"]["offset"])
         main = store.trials(1, stage="main")
-    with_res = [t for t in main if t["variant"] == "view-residual"]
-    without = [t for t in main if t["variant"] == "view"]
-    assert all(json.loads(t["config_json"])["residual_path"] == str(path) for t in with_res)
-    assert all(t["residual"] == "fake" for t in with_res) and all(t["residual"] is None for t in without)
+    with_res = [t for t in main if t.variant == "view-residual"]
+    without = [t for t in main if t.variant == "view"]
+    assert all(json.loads(t.config_json)["residual_path"] == str(path) for t in with_res)
+    assert all(t.residual == "fake" for t in with_res) and all(t.residual is None for t in without)
     # the fake needs half the rollouts with a residual: the study's percentage decrease is visible
-    by_slot = {(t["task"], t["trial_index"]): t["rollouts"] for t in without}
-    assert all(t["rollouts"] == max(1, by_slot[(t["task"], t["trial_index"])] // 2) for t in with_res)
+    by_slot = {(t.task, t.trial_index): t.rollouts for t in without}
+    assert all(t.rollouts == max(1, by_slot[(t.task, t.trial_index)] // 2) for t in with_res)
 
 
 def test_resuming_reuses_the_saved_residual(tmp_path):
@@ -71,11 +71,11 @@ def test_resuming_reuses_the_saved_residual(tmp_path):
     first = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
     with ResultStore(db) as store:
         (art,) = store.artifacts(1)
-    mtime = Path(art["path"]).stat().st_mtime_ns
+    mtime = Path(art.path).stat().st_mtime_ns
     again = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
     assert again.skipped == first.done and again.done == 0
     assert again.residual == first.residual
-    assert Path(art["path"]).stat().st_mtime_ns == mtime
+    assert Path(art.path).stat().st_mtime_ns == mtime
 
 
 def test_no_solved_training_trial_is_an_error(tmp_path):
@@ -90,7 +90,7 @@ def test_no_solved_training_trial_is_an_error(tmp_path):
 def test_training_pairs_use_solved_rows_after_the_start():
     def row(success, prior, solution, status="done"):
         wps = {"prior_waypoints_m": prior, "solution_waypoints_m": solution}
-        return {"status": status, "success": success, "waypoints_json": json.dumps(wps), "key": "k"}
+        return trial_row(status=status, success=success, waypoints_json=json.dumps(wps), key="k")
 
     p = [[0, 0, 0], [1, 1, 1], [2, 2, 2]]
     s = [[0, 0, 0], [1.1, 1, 1], [2, 2.2, 2]]
@@ -108,7 +108,7 @@ def test_training_pairs_skip_rows_the_solution_holds_at_the_start():
         # the approach row (1) was held at the start by a direct approach: it says nothing about the correction
         "solution_waypoints_m": [[0, 0, 0.3], [0, 0, 0.3], [0.48, 0.01, 0.07], [0.48, 0.01, 0.22]],
     }
-    row = {"status": "done", "success": 1, "waypoints_json": json.dumps(wps), "key": "k"}
+    row = trial_row(status="done", success=1, waypoints_json=json.dumps(wps), key="k")
     priors, solved, counts = training_pairs([row])
     np.testing.assert_array_equal(priors, np.array(wps["prior_waypoints_m"][2:], dtype=float))
     np.testing.assert_array_equal(solved, np.array(wps["solution_waypoints_m"][2:], dtype=float))

@@ -4,7 +4,7 @@ import pytest
 
 from view_core.campaign import count_trials, load_spec, parse_spec
 from view_core.campaign.spec import check_plugins
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 from view_core.registry import Registry
 
 CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"
@@ -30,8 +30,8 @@ explorer = "prior"
 """
 
 
-def bad(text: str, source: str = "spec.toml") -> SpecError:
-    with pytest.raises(SpecError) as info:
+def bad(text: str, source: str = "spec.toml") -> ConfigError:
+    with pytest.raises(ConfigError) as info:
         parse_spec(text, source=source)
     return info.value
 
@@ -133,7 +133,7 @@ def test_bad_campaign_name():
 
 def test_unknown_plugin_names_list_the_available_ones():
     spec = parse_spec(GOOD.replace('explorer = "prior"', 'explorer = "veiw"'), source="p.toml")
-    with pytest.raises(SpecError) as info:
+    with pytest.raises(ConfigError) as info:
         check_plugins(spec, Registry())
     text = str(info.value)
     assert info.value.key == "variants.prior.explorer"
@@ -144,7 +144,7 @@ def test_unknown_plugin_names_list_the_available_ones():
 
 def test_plugin_names_nested_in_explorer_params_are_checked():
     spec = parse_spec(GOOD.replace('explorer = "prior"', 'explorer_params = { sampler = "unifrom" }'))
-    with pytest.raises(SpecError, match="unknown sampler 'unifrom'; available: .*uniform") as info:
+    with pytest.raises(ConfigError, match="unknown sampler 'unifrom'.* available: .*uniform") as info:
         check_plugins(spec, Registry())
     assert info.value.key == "variants.prior.explorer_params.sampler"
 
@@ -153,7 +153,7 @@ def test_load_spec_reads_a_file_and_reports_a_missing_one(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(GOOD)
     assert load_spec(path, registry=Registry()).name == "t"
-    with pytest.raises(SpecError, match="cannot read"):
+    with pytest.raises(ConfigError, match="cannot read"):
         load_spec(tmp_path / "missing.toml")
 
 
@@ -170,7 +170,7 @@ def test_shipped_campaigns_validate(path):
     registry = Registry()
     uses_whirl = any(v.get("explorer") == "whirl" for v in spec.variants.values())
     if uses_whirl and "whirl" not in registry.names("explorers"):
-        with pytest.raises(SpecError, match="unknown explorer 'whirl'"):
+        with pytest.raises(ConfigError, match="unknown explorer 'whirl'"):
             check_plugins(spec, registry)
     else:
         check_plugins(spec, registry)

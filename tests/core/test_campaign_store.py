@@ -1,10 +1,12 @@
+import dataclasses
 import sqlite3
 
 import pytest
 from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_trial
 
 from view_core.campaign import ResultStore, SerialBackend, TrialRecord, expand, parse_spec, run_campaign
-from view_core.errors import SpecError
+from view_core.campaign.rows import ArtifactRow, CampaignRow, RolloutRow, RunRow, TrialRow, column_names
+from view_core.errors import ConfigError
 
 SPEC = """
 [campaign]
@@ -34,13 +36,13 @@ def backend():
 
 
 def record(trial):
-    result = fake_trial(trial.config, trial.seed).to_dict()
+    result = fake_trial(trial.config, trial.seed)
     return TrialRecord(status="done", result=result, error=None, attempts=1, node="n", worker_pid=1)
 
 
 def table(db):
     with ResultStore(db) as store:
-        return [(t["key"], t["seed"], t["status"], t["success"], t["rollouts"]) for t in store.trials()]
+        return [(t.key, t.seed, t.status, t.success, t.rollouts) for t in store.trials()]
 
 
 def test_schema_wal_and_integrity(tmp_path):
@@ -61,16 +63,17 @@ def test_a_trial_is_written_once_with_its_rollouts(tmp_path):
         assert store.write_trial(cid, None, trial, rec, label="VIEW")
         assert not store.write_trial(cid, None, trial, rec, label="VIEW")  # a second write is refused
         rows = store.trials(cid)
-        assert len(rows) == 1 and rows[0]["key"] == trial.key and rows[0]["label"] == "VIEW"
-        assert rows[0]["config_hash"] == trial.config.digest() and rows[0]["seed"] == trial.seed
-        assert len(store.rollouts(cid)) == rows[0]["rollouts"] == len(rec.result["log"])
+        assert len(rows) == 1 and rows[0].key == trial.key and rows[0].label == "VIEW"
+        assert rows[0].config_hash == trial.config.digest() and rows[0].seed == trial.seed
+        assert len(store.rollouts(cid)) == rows[0].rollouts == len(rec.result.log)
 
 
 def test_a_failing_write_leaves_nothing_behind(tmp_path):
     s = spec()
     trial = expand(s)[0]
     rec = record(trial)
-    rec.result["log"][-1]["score"] = "not a number"  # the last rollout row cannot be converted
+    last = rec.result.log[-1]
+    rec.result.log[-1] = dataclasses.replace(last, score="not a number")  # the last rollout row cannot be converted
     with ResultStore(tmp_path / "r.db") as store:
         cid = store.ensure_campaign(s, expected={"main": 6})
         with pytest.raises(ValueError):
@@ -90,7 +93,7 @@ def test_run_then_resume_skips_finished_trials(tmp_path):
     assert len(rows) == len({r[0] for r in rows}) == 6
     with ResultStore(db) as store:
         runs = store.runs(1)
-        assert [r["trials_done"] for r in runs] == [4, 2, 0] and all(r["finished_at"] for r in runs)
+        assert [r.trials_done for r in runs] == [4, 2, 0] and all(r.finished_at for r in runs)
 
 
 def test_resume_gives_the_same_table_as_one_run(tmp_path):
@@ -103,13 +106,13 @@ def test_resume_gives_the_same_table_as_one_run(tmp_path):
 def test_a_changed_configuration_is_refused(tmp_path):
     db = tmp_path / "r.db"
     run_campaign(spec(), backend=backend(), db_path=db)
-    with pytest.raises(SpecError, match="different configuration or seed") as info:
+    with pytest.raises(ConfigError, match="different configuration or seed") as info:
         run_campaign(spec(extra="budget = 50"), backend=backend(), db_path=db)
     assert info.value.key.startswith("main/view/")
     assert len(table(db)) == 6
     with ResultStore(db) as store:
         (c,) = store.campaigns()
-        assert "budget" not in c["spec_toml"]  # the stored spec is still the one the results came from
+        assert "budget" not in c.spec_toml  # the stored spec is still the one the results came from
 
 
 def test_failed_trials_are_kept_unless_retried(tmp_path):
@@ -141,9 +144,41 @@ def test_campaign_row_and_run_metadata(tmp_path):
     run_campaign(spec(), backend=backend(), db_path=db)
     with ResultStore(db) as store:
         (c,) = store.campaigns()
-        assert c["name"] == "store" and c["seed"] == 11 and c["trials_per_cell"] == 3
-        assert "[campaign]" in c["spec_toml"]
-        (run,) = store.runs(c["id"])
-        assert run["backend"] == "serial" and run["trials_done"] == 6
-        assert '"versions"' in run["meta_json"] and '"machine"' in run["meta_json"]
-        assert store.counts(c["id"]) == {"main": {"done": 6, "failed": 0}}
+        assert c.name == "store" and c.seed == 11 and c.trials_per_cell == 3
+        assert "[campaign]" in c.spec_toml
+        (run,) = store.runs(c.id)
+        assert run.backend == "serial" and run.trials_done == 6
+        assert '"versions"' in run.meta_json and '"machine"' in run.meta_json
+        assert store.counts(c.id) == {"main": {"done": 6, "failed": 0}}
+
+
+def test_a_database_of_another_schema_version_is_refused_naming_the_file(tmp_path):
+    db = tmp_path / "old.db"
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA user_version = 99")
+    con.close()
+    with pytest.raises(ConfigError, match="schema version 99; this viewil reads version 1") as info:
+        ResultStore(db)
+    assert info.value.source == str(db) and info.value.key == "db"
+
+
+def test_row_dataclasses_have_the_columns_of_their_tables(tmp_path):
+    s = spec()
+    db = tmp_path / "r.db"
+    run_campaign(s, backend=backend(), db_path=db)
+    con = sqlite3.connect(db)
+    for table, cls in (("campaigns", CampaignRow), ("runs", RunRow), ("trials", TrialRow), ("artifacts", ArtifactRow)):
+        assert column_names(cls) == [r[1] for r in con.execute(f"PRAGMA table_info({table})")], table
+    con.close()
+    with ResultStore(db) as store:
+        (c,) = store.campaigns()
+        trials, rollouts = store.trials(c.id), store.rollouts(c.id)
+        assert isinstance(c, CampaignRow) and c.expected == {"main": 6, "train": 0}
+        assert all(isinstance(t, TrialRow) for t in trials) and all(isinstance(r, RolloutRow) for r in rollouts)
+        assert {r.phase for r in rollouts} <= {"grasp", "task"} and trials[0].cell in (
+            {"task": "pick"},
+            {"task": "move"},
+        )
+        assert sum(t.rollouts for t in trials) == len(rollouts)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            trials[0].status = "failed"

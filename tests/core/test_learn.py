@@ -1,31 +1,31 @@
-import importlib.metadata as md
+import gc
+from dataclasses import asdict
 
 import numpy as np
 import pytest
 from fake_world import FakeWorld
+from plugin_fakes import registry_with
 
 from view_core.config import LearnConfig
-from view_core.errors import ShapeError
+from view_core.errors import ConfigError, PluginContractError, ShapeError
 from view_core.interfaces import Explorer
-from view_core.learn import observed, run_trial
+from view_core.learn import DemoCache, RolloutRecord, TrialResult, observed, run_trial
 from view_core.model import Plan
-from view_core.registry import Registry
 
 
 class Stubborn(Explorer):
     """Replays the prior forever and never declares success: exercises the budget."""
 
     def __init__(self, problem, *, registry, seed):
+        super().__init__(problem, registry=registry, seed=seed)
         self.sub = problem.subtask
-        self.pending = False
 
-    def ask(self):
-        self.pending = True
+    def _ask(self):
         h = self.sub.prior.hand
         return Plan(positions_m=h.positions_m, gripper=h.gripper, index=np.arange(len(h)))
 
-    def tell(self, feedback):
-        self.pending = False
+    def _tell(self, feedback):
+        pass
 
     @property
     def done(self):
@@ -38,25 +38,6 @@ class Stubborn(Explorer):
     @property
     def solution(self):
         return None
-
-
-class EP:
-    def __init__(self, name, obj):
-        self.name, self.value, self.obj = name, f"tests:{name}", obj
-        self.dist = type("D", (), {"name": "tests"})()
-
-    def load(self):
-        return self.obj
-
-
-def registry_with(**extra):
-    def eps(group):
-        found = list(md.entry_points(group=group))
-        if group == "viewil.explorers":
-            found += [EP(k, v) for k, v in extra.items()]
-        return found
-
-    return Registry(entry_points=eps)
 
 
 def test_prior_replay_without_noise_solves_in_one_rollout():
@@ -109,17 +90,45 @@ class CountingWorld(FakeWorld):
         return super().demonstrate(task, scene, rng)
 
 
-def test_a_long_lived_robot_records_each_demonstration_once_and_results_do_not_change():
-    world = CountingWorld()
-    cfgs = [LearnConfig(task="move", noise_std_m=s, explorer=e) for s in (0.05, 0.1) for e in ("view", "prior")]
-    cached = [run_trial(c, 4, robot=world).summary() for c in cfgs]
-    assert world.demos == 1  # four variants of one (task, seed): one recording
-    fresh = [run_trial(c, 4, robot=FakeWorld()).summary() for c in cfgs]  # a new world records its own
-    strip = [{k: v for k, v in r.items() if k != "wall_s"} for r in (*cached, *fresh)]
-    assert strip[:4] == strip[4:]
-    run_trial(cfgs[0], 5, robot=world)
-    run_trial(LearnConfig(task="pick"), 4, robot=world)
+def test_a_demo_cache_records_each_demonstration_once_and_results_do_not_change():
+    world, demos, reg = CountingWorld(), DemoCache(), registry_with("explorers", stubborn=Stubborn)
+    cfgs = [
+        LearnConfig(task="move", noise_std_m=s, explorer=e, budget=20)
+        for s in (0.05, 0.1)
+        for e in ("view", "stubborn")
+    ]
+    cached = [run_trial(c, 4, robot=world, demos=demos, registry=reg) for c in cfgs]
+    assert world.demos == 1 and demos.hits == 3 and len(demos) == 1  # four variants of one (task, seed): one recording
+    bare = CountingWorld()
+    uncached = [run_trial(c, 4, robot=bare, registry=reg) for c in cfgs]  # no cache: each trial records its own
+    assert bare.demos == 4
+    fresh = [run_trial(c, 4, robot=FakeWorld(), registry=reg) for c in cfgs]
+    for a, b, c in zip(cached, uncached, fresh, strict=True):
+        assert a.to_dict() | {"wall_s": 0, "log": None} == b.to_dict() | {"wall_s": 0, "log": None}
+        assert a.to_dict() | {"wall_s": 0, "log": None} == c.to_dict() | {"wall_s": 0, "log": None}
+        strip = [[{k: v for k, v in asdict(r).items() if k != "wall_s"} for r in t.log] for t in (a, b, c)]
+        assert strip[0] == strip[1] == strip[2]
+    run_trial(cfgs[0], 5, robot=world, demos=demos)
+    run_trial(LearnConfig(task="pick"), 4, robot=world, demos=demos)
     assert world.demos == 3  # another seed, another task: recorded
+    other = CountingWorld()
+    run_trial(cfgs[0], 4, robot=other, demos=demos)
+    assert other.demos == 1  # one cache, two robots: each robot records its own
+
+
+def test_a_demo_cache_keeps_its_latest_entries_and_forgets_a_dropped_robot():
+    world, demos, reg = CountingWorld(), DemoCache(size=2), registry_with("explorers", stubborn=Stubborn)
+    cfg = LearnConfig(task="pick", explorer="stubborn", budget=1)
+    for seed in (1, 2, 3, 1):
+        run_trial(cfg, seed, robot=world, demos=demos, registry=reg)
+    assert world.demos == 4 and len(demos) == 2  # seed 1 was evicted by seed 3, so recorded again
+    run_trial(cfg, 3, robot=world, demos=demos, registry=reg)
+    assert world.demos == 4
+    del world
+    gc.collect()
+    assert len(demos) == 0
+    with pytest.raises(ConfigError, match="DemoCache.size"):
+        DemoCache(size=0)
 
 
 @pytest.mark.parametrize("task", ["pick", "push", "move"])
@@ -132,10 +141,44 @@ def test_view_learns_each_task_in_the_fake_world(task):
     assert [r.index for r in res.log] == list(range(res.rollouts))
 
 
+class Wandering(Stubborn):
+    """Says it explores something that is neither the grasp nor the task."""
+
+    @property
+    def phase(self):
+        return "elsewhere"
+
+
+def test_an_explorer_phase_outside_grasp_and_task_is_a_contract_error():
+    cfg = LearnConfig(task="pick", explorer="wandering", budget=3)
+    with pytest.raises(PluginContractError, match="explorer 'wandering'.phase: expected one of grasp, task"):
+        run_trial(cfg, 0, robot=FakeWorld(), registry=registry_with("explorers", wandering=Wandering))
+
+
+def test_rollout_records_are_typed_and_results_round_trip_through_dicts():
+    res = run_trial(
+        LearnConfig(task="pick", explorer="stubborn", budget=2),
+        0,
+        robot=FakeWorld(),
+        registry=registry_with("explorers", stubborn=Stubborn),
+    )
+    assert [r.phase for r in res.log] == ["grasp", "grasp"]
+    again = TrialResult.from_dict(res.to_dict())
+    assert again == res and all(isinstance(r, RolloutRecord) for r in again.log)
+    with pytest.raises(ShapeError, match="RolloutRecord.phase: expected one of grasp, task, got 'home'"):
+        RolloutRecord(**(res.to_dict()["log"][0] | {"phase": "home"}))
+    with pytest.raises(ShapeError, match="trial result lacks rollouts, grasp_rollouts.* and has unknown fields extra"):
+        TrialResult.from_dict({"task": "pick", "seed": 0, "success": True, "extra": 1})
+    with pytest.raises(ShapeError, match=r"log\[1\] lacks score"):
+        data = res.to_dict()
+        del data["log"][1]["score"]
+        TrialResult.from_dict(data)
+
+
 def test_budget_counts_every_rollout():
     world = FakeWorld()
     cfg = LearnConfig(task="pick", explorer="stubborn", budget=7)
-    res = run_trial(cfg, 0, robot=world, registry=registry_with(stubborn=Stubborn))
+    res = run_trial(cfg, 0, robot=world, registry=registry_with("explorers", stubborn=Stubborn))
     assert not res.success and not res.explorer_done
     assert res.rollouts == 7 == world.executed
     assert res.solution_waypoints_m is None
@@ -171,7 +214,7 @@ def test_progress_callback_sees_every_rollout():
 
 def test_residual_needs_a_path():
     cfg = LearnConfig(task="pick", residual="mlp")
-    with pytest.raises(ShapeError, match="residual_path"):
+    with pytest.raises(ConfigError, match="residual_path"):
         run_trial(cfg, 0, robot=FakeWorld())
 
 

@@ -7,6 +7,7 @@ import pytest
 
 from view_core.cli import main
 from view_core.errors import (
+    ConfigError,
     DuplicatePluginError,
     PluginInterfaceError,
     PluginLoadError,
@@ -152,9 +153,66 @@ def test_same_entry_point_twice_is_one_plugin():
     assert Registry(entry_points=eps).load("compressors", "one") is Dummy
 
 
-def test_bad_constructor_parameter_names_the_plugin():
-    with pytest.raises(PluginInterfaceError, match="compressors plugin 'uniform'.*bogus"):
+def test_bad_parameter_names_the_plugin_and_field_before_construction():
+    with pytest.raises(
+        ConfigError, match=r"compressor 'uniform'\.bogus: unknown parameter; compressor 'uniform' accepts rate_hz"
+    ):
         Registry().create("compressors", "uniform", bogus=1)
+    with pytest.raises(ConfigError, match=r"compressor 'uniform'\.rate_hz: .*greater than 0, got -5"):
+        Registry().create(Compressor, "uniform", rate_hz=-5)
+    with pytest.raises(ConfigError, match=r"robot 'pybullet-panda'\.speed_mps: .*valid number, got True"):
+        Registry().validate("robots", "pybullet-panda", {"speed_mps": True})
+
+
+def test_create_is_typed_by_group_and_validates_nested_plugins():
+    reg = Registry()
+    comp = reg.create(Compressor, "squishe", mu_m=0.01)
+    assert isinstance(comp, Compressor) and comp.params.mu_m == 0.01
+    with pytest.raises(PluginNotFoundError, match="not a plugin interface"):
+        reg.create(int, "squishe")
+    with pytest.raises(
+        ConfigError, match=r"variants\.v: explorer 'view'\.sampler: unknown sampler 'veiw'; did you mean"
+    ):
+        reg.validate("explorers", "view", {"sampler": "veiw"}, where="variants.v")
+    with pytest.raises(ConfigError, match=r"sampler: sampler 'view'\.k: .*greater than or equal to 1, got 0"):
+        reg.validate("explorers", "view", {"sampler_params": {"k": 0}})
+    assert reg.validate("explorers", "view", {"alpha": 0.01}).alpha == 0.01
+
+
+def test_schema_lists_parameters_with_defaults_and_descriptions():
+    schema = Registry().schema("explorers", "view")
+    alpha = schema["properties"]["alpha"]
+    assert alpha["default"] == 0.005 and "p_explore" in alpha["description"]
+    assert schema["properties"]["sampler"]["plugin_group"] == "samplers"
+    assert Registry().schema("explorers", "prior") == {
+        "additionalProperties": False,
+        "description": "A plugin that takes no parameters.",
+        "properties": {},
+        "title": "NoParams",
+        "type": "object",
+    }
+
+
+def test_a_plugin_missing_an_optional_library_names_the_extra_to_install(tmp_path, monkeypatch):
+    write_dist(
+        tmp_path,
+        "viewil_needs_torch",
+        "tp_needs_lib",
+        "import definitely_not_installed_zz\n",
+        """
+        [viewil.compressors]
+        needs = tp_needs_lib:Thing
+        """,
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import view_core.registry as registry_module
+
+    monkeypatch.setitem(registry_module.INSTALL_HINTS, "definitely_not_installed_zz", "viewil[sim]")
+    with pytest.raises(
+        PluginLoadError,
+        match=r"No module named 'definitely_not_installed_zz'; install it with: pip install 'viewil\[sim\]'",
+    ):
+        Registry().load("compressors", "needs")
 
 
 def test_cli_plugins_list_json(third_party, capsys):

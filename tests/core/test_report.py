@@ -3,10 +3,11 @@ import math
 
 import numpy as np
 import pytest
-from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_registry
+from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_registry, trial_row
 
 from view_core.campaign import SerialBackend, parse_spec, run_campaign
-from view_core.errors import SpecError
+from view_core.campaign.rows import RolloutRow
+from view_core.errors import ConfigError
 from view_core.report import learning_curve, load_campaigns, mean_sem, percent_change, summarize, wilson, write_report
 from view_core.report.document import build_blocks, render_html, render_markdown
 
@@ -91,23 +92,35 @@ def test_learning_curve_holds_a_finished_trials_best_value():
 def test_a_rollouts_score_is_what_the_learn_loop_recorded():
     from view_core.report.figures import rollout_score
 
-    assert rollout_score({"rewards_json": "[-0.0, -4.0, -8.0]", "score": -6.0}) == -6.0
+    row = RolloutRow(
+        campaign="c",
+        key="main/v/-/0000",
+        stage="main",
+        variant="v",
+        task="pick",
+        noise_std_m=0.1,
+        cell_json="{}",
+        seed=0,
+        idx=0,
+        subtask=0,
+        phase="grasp",
+        score=-6.0,
+        rewards_json="[-0.0, -4.0, -8.0]",
+        positions_json="[]",
+        holding_grasp=1,
+        physics_success=0,
+        object_lost=0,
+        sim_steps=10,
+        wall_s=0.01,
+    )
+    assert rollout_score(row) == -6.0
 
 
 def test_summaries_count_errored_trials_as_unsolved():
     def row(key, status, success, rollouts):
-        return {
-            "stage": "main",
-            "variant": "v",
-            "cell_json": '{"task": "pick"}',
-            "key": key,
-            "status": status,
-            "success": success,
-            "rollouts": rollouts,
-            "grasp_rollouts": 1,
-            "task_rollouts": 1,
-            "wall_s": 2.0,
-        }
+        return trial_row(
+            key=key, status=status, success=success, rollouts=rollouts, grasp_rollouts=1, task_rollouts=1, wall_s=2.0
+        )
 
     (s,) = summarize([row("a", "done", 1, 10), row("b", "done", 0, 100), row("c", "failed", None, None)])
     assert (s.trials, s.successes, s.errors) == (3, 1, 1)
@@ -170,11 +183,11 @@ def test_the_residual_change_is_the_percentage_decrease(db):
         base, treat = main[("view", task)], main[("view-residual", task)]
         change = percent_change(base.rollouts_mean, treat.rollouts_mean)
         assert -60 < change < -40  # the fake halves the rollouts (integer division)
-    assert json.loads(data.artifacts[0]["meta_json"])["plugin"] == "fake"
+    assert json.loads(data.artifacts[0].meta_json)["plugin"] == "fake"
 
 
 def test_one_campaign_only_and_unknown_names(db, tmp_path):
     (data,) = load_campaigns(db, campaign="resid")
     assert data.name == "resid" and data.expected == {"main": 16, "train": 4}
-    with pytest.raises(SpecError, match="no campaign 'nope'; it holds noisy, resid"):
+    with pytest.raises(ConfigError, match="no campaign 'nope'; it holds noisy, resid"):
         write_report(db, tmp_path / "x", campaign="nope")

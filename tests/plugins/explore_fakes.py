@@ -15,7 +15,7 @@ import numpy as np
 
 from view_core.interfaces import ExplorationProblem, Optimizer
 from view_core.model import Box, Feedback, ObjectTrack, Plan, Prior, RolloutResult, Subtask, Trajectory
-from view_core.registry import Registry
+from view_core.registry import Registry, family_of
 
 WORKSPACE = Box(lower=np.array([0.1, -0.5, 0.63]), upper=np.array([0.8, 0.5, 1.4]))
 HOME_M = np.array([0.31, 0.0, 1.11])
@@ -145,24 +145,19 @@ class ScriptedOptimizer(Optimizer):
     """
 
     def __init__(self, bounds: Box, *, seed, x0=None, steps=None) -> None:
-        self.bounds = bounds
-        self.x0 = bounds.clip(np.asarray(x0 if x0 is not None else bounds.lower, dtype=float))
+        super().__init__(bounds, seed=seed, x0=x0)
+        self.origin = bounds.clip(np.asarray(x0 if x0 is not None else bounds.lower, dtype=float))
         self.steps = [np.asarray(s, dtype=float) for s in (steps or [np.zeros(bounds.dim)])]
         self.told: list[tuple[np.ndarray, float]] = []
-        self._pending = None
-        self._i = -1
+        self._i = 0 if x0 is not None else -1  # the core's ask returns x0 itself first
 
-    def ask(self) -> np.ndarray:
-        assert self._pending is None, "ask twice"
-        x = self.x0 if self._i < 0 else self.bounds.clip(self.x0 + self.steps[self._i % len(self.steps)])
+    def _ask(self) -> np.ndarray:
+        x = self.origin if self._i < 0 else self.bounds.clip(self.origin + self.steps[self._i % len(self.steps)])
         self._i += 1
-        self._pending = np.array(x)
-        return self._pending.copy()
+        return np.array(x)
 
-    def tell(self, x: np.ndarray, value: float) -> None:
-        assert self._pending is not None and np.allclose(x, self._pending), "tell without its ask"
+    def _tell(self, x: np.ndarray, value: float) -> None:
         self.told.append((np.array(x), float(value)))
-        self._pending = None
 
 
 class RecordingRegistry(Registry):
@@ -178,9 +173,9 @@ class RecordingRegistry(Registry):
             return self.extra[(family, name)]
         return super().load(family, name)
 
-    def create(self, family: str, name: str, /, *args, **kwargs):
+    def create(self, family, name: str, /, *args, **kwargs):
         obj = super().create(family, name, *args, **kwargs)
-        self.created.append((family, name, args, kwargs, obj))
+        self.created.append((family_of(family), name, args, kwargs, obj))
         return obj
 
     def made(self, family: str, name: str | None = None) -> list:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from viewil_compress import SquishE, UniformRate, contact_change_indices, polyline_sed, sed, squish_e, uniform_rate
 
-from view_core.errors import ShapeError, SpecError
+from view_core.errors import ConfigError, ShapeError
 from view_core.interfaces import Compressor
 from view_core.model import Trajectory
 from view_core.registry import Registry
@@ -190,10 +190,10 @@ def test_tiny_inputs() -> None:
     ],
 )
 def test_bad_parameters_are_named(kwargs: dict[str, float], field: str) -> None:
-    with pytest.raises(SpecError, match=field) as err:
+    with pytest.raises(ConfigError, match=field) as err:
         SquishE(**kwargs)
     assert err.value.key == field
-    with pytest.raises(SpecError, match=field):
+    with pytest.raises(ConfigError, match=field):
         squish_e(np.arange(5.0), np.zeros((5, 3)), **kwargs)
 
 
@@ -317,7 +317,7 @@ def test_uniform_tiny_and_bad_inputs() -> None:
     assert uniform_rate(np.zeros(0), rate_hz=5.0).tolist() == []
     assert uniform_rate(np.zeros(1), rate_hz=5.0).tolist() == [0]
     for bad in (0.0, -5.0, math.inf, math.nan):
-        with pytest.raises(SpecError, match="rate_hz"):
+        with pytest.raises(ConfigError, match="rate_hz"):
             UniformRate(rate_hz=bad)
 
 

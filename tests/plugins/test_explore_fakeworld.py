@@ -22,7 +22,7 @@ def trial(task, seed, explorer="view", **params):
     out = run(ex, world, budget=100)
     if out["done"]:
         fb = world.feedback(ex.solution)
-        assert fb.holding[2] and np.all(fb.object_error_m[2:] < ex.freeze_m)  # a real full-plan success
+        assert fb.holding[2] and np.all(fb.object_error_m[2:] < ex.params.freeze_m)  # a real full-plan success
     return out
 
 

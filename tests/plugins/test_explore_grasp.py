@@ -60,9 +60,9 @@ def explore(s, rewards):
     """Visit the next centroids with these rewards (alpha raised meanwhile so that every propose explores)."""
     alpha, s.alpha = s.alpha, 1e9
     for r in rewards:
-        s.propose()
+        s.ask()
         assert s.last_mode == "explore"
-        s.observe(r)
+        s.tell(r)
     s.alpha = alpha
 
 
@@ -90,11 +90,11 @@ def test_exploit_weights_formula():
 def test_explore_moves_a_centroid_to_visited_with_its_reward():
     sampler = FirstSampler()
     s = search(CENTROIDS, sampler=sampler)
-    x = s.propose()
+    x = s.ask()
     assert np.array_equal(x, CENTROIDS[0])
     unvisited, visited = sampler.calls[0]
     assert np.array_equal(unvisited, CENTROIDS) and np.array_equal(visited, [ORIGIN])
-    s.observe(-0.12)
+    s.tell(-0.12)
     assert np.array_equal(s.visited, [ORIGIN, CENTROIDS[0]])
     assert np.allclose(s.visited_rewards, [R0, -0.12])
     assert np.array_equal(s.unvisited, CENTROIDS[1:])
@@ -104,10 +104,10 @@ def test_a_first_point_is_proposed_before_any_draw_and_joins_the_visited_set():
     sampler = FirstSampler()
     s = search(CENTROIDS, sampler=sampler, first_m=np.array([0.45, 0.3, 0.7]))  # y outside B: clipped into it
     rng_state = s._rng.bit_generator.state
-    x = s.propose()
+    x = s.ask()
     assert np.array_equal(x, [0.45, 0.2, 0.7]) and s.last_mode == "first"
     assert sampler.calls == [] and s._rng.bit_generator.state == rng_state  # no draw, no sampler call
-    s.observe(-0.05)
+    s.tell(-0.05)
     assert np.array_equal(s.visited, [ORIGIN, [0.45, 0.2, 0.7]]) and np.allclose(s.visited_rewards, [R0, -0.05])
     assert np.array_equal(s.unvisited, CENTROIDS)  # every centroid is still to be tried
     explore(s, [-0.1])
@@ -117,10 +117,10 @@ def test_a_first_point_is_proposed_before_any_draw_and_joins_the_visited_set():
 def test_order_is_enforced():
     s = search(CENTROIDS)
     with pytest.raises(AskTellOrderError, match="without calling ask"):
-        s.observe(0.0)
-    s.propose()
+        s.tell(0.0)
+    s.ask()
     with pytest.raises(AskTellOrderError, match="twice"):
-        s.propose()
+        s.ask()
 
 
 def test_softmax_exploitation_prefers_high_variation_points():
@@ -130,10 +130,10 @@ def test_softmax_exploitation_prefers_high_variation_points():
     expected = exploit_weights(2.0, s.variation())
     counts = np.zeros(4, dtype=int)
     for _ in range(600):
-        s.propose()
+        s.ask()
         assert s.last_mode == "exploit"
         counts[s.centre_index] += 1
-        s.observe(-10.0)  # worse than every centre: the visited set stays as it is
+        s.tell(-10.0)  # worse than every centre: the visited set stays as it is
     assert counts[1] > counts[2] > max(counts[0], counts[3])
     # the draws follow eq. 4 (chi-square at a fixed seed, alpha = 0.001)
     assert chisquare(counts, 600 * expected).pvalue > 0.001
@@ -143,7 +143,7 @@ def test_local_search_recentres_and_keeps_its_optimizer_while_the_centre_stays()
     factory = Factory()
     s = search(CENTROIDS, alpha=0.0, gamma=50.0, factory=factory)
     explore(s, [R0 - 0.03, R0])  # centroid 0 varied by 0.03, centroid 1 not
-    x = s.propose()
+    x = s.ask()
     assert s.centre_index == 1 and np.array_equal(s.centre, CENTROIDS[0])
     bounds, x0, opt = factory.made[0]
     assert np.array_equal(x0, CENTROIDS[0])
@@ -152,13 +152,13 @@ def test_local_search_recentres_and_keeps_its_optimizer_while_the_centre_stays()
     # the centre's known reward was told for x0 without a rollout; the proposal is the optimizer's next point
     assert len(opt.told) == 1 and np.array_equal(opt.told[0][0], CENTROIDS[0]) and opt.told[0][1] == R0 - 0.03
     assert np.allclose(x, CENTROIDS[0] + [0.01, 0, 0])
-    s.observe(R0 - 0.02)  # beats the centre's R (-0.13): joins the visited set
+    s.tell(R0 - 0.02)  # beats the centre's R (-0.13): joins the visited set
     assert len(s.visited) == 4 and np.allclose(s.visited[-1], x)
-    s.propose()
+    s.ask()
     assert len(factory.made) == 1 and s.centre_index == 1  # same centre drawn: same optimizer goes on
-    s.observe(R0 + 0.05)  # beats -0.13 and varies most (0.05): the next draw recentres on it
+    s.tell(R0 + 0.05)  # beats -0.13 and varies most (0.05): the next draw recentres on it
     new_centre = s.visited[-1]
-    s.propose()
+    s.ask()
     assert len(factory.made) == 2 and s.centre_index == 4
     bounds, x0, _ = factory.made[1]
     assert np.array_equal(x0, new_centre)
@@ -169,13 +169,13 @@ def test_variation_objective_tells_and_compares_the_variation():
     factory = Factory()
     s = search(CENTROIDS, alpha=0.0, gamma=50.0, factory=factory, objective="variation")
     explore(s, [R0 - 0.03])
-    s.propose()
+    s.ask()
     opt = factory.made[0][2]
     assert opt.told[0][1] == pytest.approx(0.03)
-    s.observe(R0 - 0.01)  # higher R but less variation: not a better candidate under this objective
+    s.tell(R0 - 0.01)  # higher R but less variation: not a better candidate under this objective
     assert opt.told[1][1] == pytest.approx(0.01) and len(s.visited) == 2
-    s.propose()
-    s.observe(R0 - 0.06)
+    s.ask()
+    s.tell(R0 - 0.06)
     assert len(s.visited) == 3 and s.visited_rewards[-1] == pytest.approx(R0 - 0.06)
 
 
@@ -183,19 +183,19 @@ def test_when_every_centroid_is_visited_the_search_exploits():
     s = search(CENTROIDS[:2], alpha=1.0)
     explore(s, [R0, R0])  # nothing varied: p_explore stays 1, but there is nothing left to explore
     assert s.p_explore() == 1.0
-    s.propose()
+    s.ask()
     assert s.last_mode == "exploit"
 
 
 def test_box_search_tells_x0_its_known_value_first():
     opt = ScriptedOptimizer(BOX, seed=0, x0=ORIGIN, steps=[np.array([0.05, 0, 0]), np.array([0.1, 0, 0])])
     s = BoxGraspSearch(optimizer=opt, origin_m=ORIGIN, origin_reward=R0)
-    x = s.propose()
+    x = s.ask()
     assert len(opt.told) == 1 and np.array_equal(opt.told[0][0], ORIGIN) and opt.told[0][1] == R0
     assert np.allclose(x, ORIGIN + np.array([0.05, 0, 0]))
-    s.observe(-0.2)
+    s.tell(-0.2)
     assert np.allclose(opt.told[1][0], x) and opt.told[1][1] == -0.2
-    assert np.allclose(s.propose(), ORIGIN + np.array([0.1, 0, 0]))
+    assert np.allclose(s.ask(), ORIGIN + np.array([0.1, 0, 0]))
 
 
 # task phase ---------------------------------------------------------------------------------------------------
@@ -216,29 +216,29 @@ def task_search(freeze_m=0.02):
 
 def test_task_rows_freeze_thaw_and_solve_in_one_rollout():
     t, made, x0 = task_search()
-    p1 = t.propose()
+    p1 = t.ask()
     assert np.array_equal(p1, x0)  # the prior's waypoints first
-    t.observe(np.array([-1.0, -5.0]), np.array([0.01, 0.05]))  # row 0 under freeze_m: frozen
+    t.tell(np.array([-1.0, -5.0]), np.array([0.01, 0.05]))  # row 0 under freeze_m: frozen
     assert t.frozen.tolist() == [True, False] and not t.solved
-    p2 = t.propose()
+    p2 = t.ask()
     assert np.array_equal(p2[0], p1[0])  # the frozen row keeps its point ...
     assert len(made[0].told) == 1  # ... and its optimizer is not asked again
     assert np.allclose(p2[1], x0[1] + [0, 0.01, 0]) and made[1].told[-1][1] == -5.0
-    t.observe(np.array([-3.0, -1.0]), np.array([0.03, 0.01]))  # row 0 rose again: it thaws; row 1 freezes
+    t.tell(np.array([-3.0, -1.0]), np.array([0.03, 0.01]))  # row 0 rose again: it thaws; row 1 freezes
     assert t.frozen.tolist() == [False, True] and not t.solved
-    p3 = t.propose()
+    p3 = t.ask()
     assert np.allclose(p3[0], x0[0] + [0, 0.01, 0]) and np.array_equal(p3[1], p2[1])
-    t.observe(np.array([-1.0, -1.0]), np.array([0.015, 0.01]))
+    t.tell(np.array([-1.0, -1.0]), np.array([0.015, 0.01]))
     assert t.solved and t.frozen.all()
 
 
 def test_task_search_order_is_enforced():
     t, _, _ = task_search()
-    with pytest.raises(AskTellOrderError, match="without propose"):
-        t.observe(np.zeros(2), np.zeros(2))
-    t.propose()
+    with pytest.raises(AskTellOrderError, match="without calling ask"):
+        t.tell(np.zeros(2), np.zeros(2))
+    t.ask()
     with pytest.raises(AskTellOrderError, match="twice"):
-        t.propose()
+        t.ask()
 
 
 def test_prefeed_learns_from_the_grasp_rollout():
@@ -247,7 +247,7 @@ def test_prefeed_learns_from_the_grasp_rollout():
     t.prefeed(np.array([True, False]), np.array([x0[0], [0, 0, 0]]), np.array([-0.5, 0.0]), np.array([0.01, np.inf]))
     assert made[0].told[0][1] == -0.5 and not made[1].told
     assert t.frozen.tolist() == [True, False] and not t.solved
-    p = t.propose()
+    p = t.ask()
     assert np.array_equal(p, x0)  # row 0 frozen at the prior's point, row 1 asks its x0
     t2, _, x0 = task_search()
     t2.prefeed(np.array([True, True]), x0, np.array([-0.1, -0.1]), np.array([0.01, 0.015]))

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from viewil_explore.optimizers import BayesianOptimizer, RandomSearch
 
-from view_core.errors import AskTellOrderError, ShapeError, SpecError
+from view_core.errors import AskTellOrderError, ConfigError, ShapeError
 from view_core.model import Box
 from view_core.registry import Registry
 
@@ -105,7 +105,7 @@ def test_bo_expected_improvement_and_options():
     opt = BayesianOptimizer(BOX, seed=1, acquisition="ei", xi=0.05, nu=1.5, n_initial=1)
     xs, _ = drive(opt, lambda x: -float(np.sum((x - BOX.lower) ** 2)), 6)
     assert np.all(BOX.contains(xs))
-    assert opt.params["acquisition"] == "ei" and opt.params["nu"] == 1.5
+    assert opt.params.acquisition == "ei" and opt.params.nu == 1.5
 
 
 def test_bo_holds_a_zero_width_axis_fixed():
@@ -122,7 +122,7 @@ def test_bo_registers_a_repeated_point_once():
     x = opt.ask()
     opt.tell(x, 1.0)
     # the GP then suggests freely; a later value at x0 itself would be ignored, not crash the GP
-    opt._record(x, 2.0)
+    opt._tell(x, 2.0)
     assert len(opt._bo.space) == 1
 
 
@@ -138,7 +138,7 @@ def test_bo_registers_a_repeated_point_once():
     ],
 )
 def test_bo_bad_parameters_name_the_field(params, match):
-    with pytest.raises(SpecError, match=match):
+    with pytest.raises(ConfigError, match=match):
         BayesianOptimizer(UNIT, seed=0, **params)
 
 

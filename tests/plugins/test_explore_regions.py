@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from viewil_explore.regions import cvt_centroids, grasp_box, local_box
 
-from view_core.errors import ShapeError, SpecError
+from view_core.errors import ConfigError, ShapeError
 from view_core.model import Box
 
 WS = Box(lower=np.array([0.1, -0.5, 0.63]), upper=np.array([0.8, 0.5, 1.4]))
@@ -46,7 +46,7 @@ def test_coincident_hand_and_object_give_the_cube():
 
 
 def test_box_parameters_are_checked():
-    with pytest.raises(SpecError, match="delta_m"):
+    with pytest.raises(ConfigError, match="delta_m"):
         grasp_box(np.zeros(3), np.ones(3), delta_m=-1, object_margin_m=0.07, workspace=BIG)
     with pytest.raises(ShapeError, match="hand_m"):
         grasp_box(np.zeros(2), np.ones(3), delta_m=0.05, object_margin_m=0.07, workspace=BIG)

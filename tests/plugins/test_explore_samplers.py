@@ -3,7 +3,7 @@ import pytest
 from scipy.stats import chisquare
 from viewil_explore.samplers import UniformSampler, ViewSampler, distance_terms, normalise, view_scores
 
-from view_core.errors import ShapeError, SpecError
+from view_core.errors import ConfigError, ShapeError
 from view_core.registry import Registry
 
 
@@ -71,7 +71,7 @@ def test_samplers_check_their_inputs():
             sampler.select(np.zeros((0, 3)), np.zeros((1, 3)))
         with pytest.raises(ShapeError, match="visited"):
             sampler.select(np.zeros((3, 3)), np.zeros((1, 2)))
-    with pytest.raises(SpecError, match="k"):
+    with pytest.raises(ConfigError, match="k"):
         ViewSampler(seed=0, k=0)
 
 

@@ -1,4 +1,3 @@
-import inspect
 from dataclasses import replace
 
 import numpy as np
@@ -9,7 +8,7 @@ from viewil_explore.samplers import UniformSampler, ViewSampler
 from viewil_explore.split import SplitExplorer
 from viewil_explore.view import SplitBOExplorer, ViewExplorer
 
-from view_core.errors import AskTellOrderError, PluginInterfaceError, SpecError
+from view_core.errors import AskTellOrderError, ConfigError
 from view_core.interfaces import ExplorationProblem
 from view_core.model import Feedback, Plan, Trajectory
 from view_core.registry import Registry
@@ -93,7 +92,7 @@ def test_grasp_success_starts_the_task_phase_with_the_grasp_fixed():
         assert np.array_equal(plan.positions_m[1], ex.grasp_point)
     # the last rollout is a real full-plan success: every task row under freeze_m, and it is the solution
     fb = world.feedback(ex.solution)
-    assert ex.solution is out["plans"][-1] and fb.holding[2] and np.all(fb.object_error_m[2:] < ex.freeze_m)
+    assert ex.solution is out["plans"][-1] and fb.holding[2] and np.all(fb.object_error_m[2:] < ex.params.freeze_m)
     assert ex.phase == "task"
     with pytest.raises(AskTellOrderError, match="solved"):
         ex.ask()
@@ -175,26 +174,29 @@ def test_same_seed_gives_the_same_plans():
 
 def test_bad_parameters_are_reported():
     _, problem = setup()
-    with pytest.raises(SpecError, match="epsilon_m"):
+    with pytest.raises(ConfigError, match="epsilon_m"):
         ViewExplorer(problem, registry=Registry(), seed=0, epsilon_m=0.0)
-    with pytest.raises(SpecError, match="local_objective"):
+    with pytest.raises(ConfigError, match="local_objective"):
         ViewExplorer(problem, registry=Registry(), seed=0, local_objective="best")
     for flag in ("object_first", "direct_approach", "correct_start"):
-        with pytest.raises(SpecError, match=rf"ViewExplorer\.{flag}: expected true or false, got 'false'"):
+        with pytest.raises(ConfigError, match=rf"ViewExplorer\.{flag}: Input should be a valid boolean, got 'false'"):
             ViewExplorer(problem, registry=Registry(), seed=0, **{flag: "false"})
-    with pytest.raises(PluginInterfaceError, match="bad parameters"):
+    with pytest.raises(ConfigError, match="explorer 'view'.bogus: unknown parameter; .* accepts delta_m"):
         Registry().create("explorers", "view", problem, registry=Registry(), seed=0, bogus=1)
+    with pytest.raises(ConfigError, match=r"sampler: unknown sampler 'nosuch'"):
+        Registry().create("explorers", "view", problem, registry=Registry(), seed=0, sampler="nosuch")
+    with pytest.raises(ConfigError, match=r"local_optimizer: .*kappa: Input should be greater than or equal to 0"):
+        Registry().validate("explorers", "view", {"local_optimizer_params": {"kappa": -1.0}})
     assert isinstance(Registry().create("explorers", "ours-bo", problem, registry=Registry(), seed=0), SplitBOExplorer)
 
 
-def test_split_explorers_share_their_split_defaults():
-    base = inspect.signature(SplitExplorer).parameters
-    shared = [n for n in base if n not in ("self", "problem", "registry", "seed")]
+def test_split_explorers_share_their_split_parameters():
+    shared = SplitExplorer.Params.model_fields
     assert {"object_first", "direct_approach", "correct_start", "regrasp_after", "freeze_m"} <= set(shared)
     for cls in (ViewExplorer, SplitBOExplorer):
-        params = inspect.signature(cls).parameters
-        for name in shared:  # every SplitExplorer parameter, with the same default
-            assert params[name].default == base[name].default, (cls.__name__, name)
+        assert issubclass(cls.Params, SplitExplorer.Params)  # declared once, inherited
+        for name, info in shared.items():
+            assert cls.Params.model_fields[name].default == info.default, (cls.__name__, name)
 
 
 @pytest.mark.parametrize("objective", ["error", "reward"])
@@ -219,7 +221,7 @@ def test_task_optimizers_learn_the_chosen_objective(objective):
             assert any(value == pytest.approx(w) for w in wants)
             checked += 1
     assert checked >= 2
-    with pytest.raises(SpecError, match="task_objective"):
+    with pytest.raises(ConfigError, match="task_objective"):
         view(problem, task_objective="pixels")
 
 
@@ -251,7 +253,7 @@ def test_a_grasp_that_keeps_dropping_the_object_is_rejected():
     assert ex.phase == "grasp" and ex.grasp_point is None and ex.regrasps == 1
     plan = ex.ask()
     assert len(plan) == g + 2  # grasp-phase plans again: rows 0..g+1
-    with pytest.raises(SpecError, match="regrasp_after"):
+    with pytest.raises(ConfigError, match="regrasp_after"):
         ViewExplorer(problem, registry=Registry(), seed=0, regrasp_after=-1)
 
 
@@ -270,7 +272,7 @@ def test_task_rows_start_where_the_held_object_missed_undone():
     miss = fb.rollout.object_positions_m[g + 1] - problem.subtask.prior.obj.positions_m[g + 1]
     (*_, kwargs, _opt) = reg.made("optimizers", "probe")[-1]
     want = ex.task_search.boxes[0].clip(ex._prior[g + 1] - miss)
-    assert np.linalg.norm(miss) > ex.freeze_m  # the prior's lift point really missed
+    assert np.linalg.norm(miss) > ex.params.freeze_m  # the prior's lift point really missed
     assert np.allclose(kwargs["x0"], want)
     first_task = world.feedback(out["plans"][out["grasp_at"]])
     assert first_task.object_error_m[g + 1] < np.linalg.norm(miss)
@@ -295,12 +297,14 @@ def test_task_rows_start_where_the_held_object_lands_on_the_demonstration():
         want = problem.workspace.clip(demo[row] - offset)
         assert np.allclose(kwargs["x0"], want), row
         assert not np.allclose(kwargs["x0"], ex._prior[row], atol=0.02)  # not the prior's point (0.1 m noise)
-        box = problem.workspace.intersect(type(bounds)(lower=want - ex.task_delta_m, upper=want + ex.task_delta_m))
+        box = problem.workspace.intersect(
+            type(bounds)(lower=want - ex.params.task_delta_m, upper=want + ex.params.task_delta_m)
+        )
         assert np.allclose(bounds.lower, box.lower) and np.allclose(bounds.upper, box.upper)
     # the fake world carries the object rigidly, so that start solves the task in the next rollout
     plan = ex.ask()
     ex.tell(world.feedback(plan))
-    assert ex.done and np.all(world.feedback(ex.solution).object_error_m[g + 1 :] < ex.freeze_m)
+    assert ex.done and np.all(world.feedback(ex.solution).object_error_m[g + 1 :] < ex.params.freeze_m)
 
 
 def test_without_correct_start_task_rows_start_at_the_prior():
@@ -312,7 +316,7 @@ def test_without_correct_start_task_rows_start_at_the_prior():
     g = problem.subtask.grasp_index
     for row, (_, _, (bounds,), kwargs, _) in zip((g + 1, g + 2), reg.made("optimizers", "probe")[-2:], strict=True):
         assert np.array_equal(kwargs["x0"], ex._prior[row])
-        assert np.allclose(bounds.lower, problem.workspace.clip(ex._prior[row] - ex.task_delta_m))
+        assert np.allclose(bounds.lower, problem.workspace.clip(ex._prior[row] - ex.params.task_delta_m))
 
 
 def test_the_cvt_is_computed_only_when_the_search_first_explores():

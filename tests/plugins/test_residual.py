@@ -7,7 +7,7 @@ import pytest
 import torch
 from viewil_residual import MLPResidual, ModelFileError, NotFittedError
 
-from view_core.errors import ShapeError, SpecError
+from view_core.errors import ConfigError, ShapeError
 from view_core.interfaces import Residual
 from view_core.registry import Registry
 
@@ -190,7 +190,7 @@ def test_missing_file_names_the_file(tmp_path) -> None:
     ],
 )
 def test_bad_hyperparameters_are_named(kwargs: dict, field: str) -> None:
-    with pytest.raises(SpecError, match=rf"MLPResidual\.{field}:") as err:
+    with pytest.raises(ConfigError, match=rf"MLPResidual\.{field}:") as err:
         MLPResidual(**kwargs)
     assert err.value.key == field
 

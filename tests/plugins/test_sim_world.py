@@ -9,7 +9,7 @@ from viewil_sim import PandaWorld, SimConfig
 from viewil_sim.control import segment_steps
 from viewil_sim.world import HOME_POSITION_M, WORKSPACE_LOWER_M, WORKSPACE_UPPER_M
 
-from view_core.errors import RobotNotConnectedError, ShapeError, SpecError
+from view_core.errors import ConfigError, RobotNotConnectedError, ShapeError
 from view_core.interfaces import Demonstrator, Robot
 from view_core.model import Plan, Scene, TaskSpec
 from view_core.registry import Registry
@@ -63,17 +63,17 @@ def test_construction_validates_and_does_no_io():
     w = PandaWorld(speed_mps=0.3, image_width_px=64, image_height_px=48)
     assert w.config.speed_mps == 0.3 and w._stage is None
     assert w.camera.width_px == 64 and w.camera.height_px == 48
-    with pytest.raises(SpecError, match="speed_mps"):
+    with pytest.raises(ConfigError, match="speed_mps"):
         PandaWorld(speed_mps=-1.0)
-    with pytest.raises(SpecError, match="ik_every_steps"):
+    with pytest.raises(ConfigError, match="ik_every_steps"):
         PandaWorld(ik_every_steps=0)
-    with pytest.raises(SpecError, match="demo_hz"):
+    with pytest.raises(ConfigError, match="demo_hz"):
         PandaWorld(demo_hz=7.0)
-    with pytest.raises(SpecError, match="camera_eye_m"):
+    with pytest.raises(ConfigError, match="camera_eye_m"):
         PandaWorld(camera_eye_m=(1.0, 2.0))
-    with pytest.raises(SpecError, match="cup_radius_m"):
+    with pytest.raises(ConfigError, match="cup_radius_m"):
         PandaWorld(cup_radius_m=0.045)
-    with pytest.raises(TypeError):
+    with pytest.raises(ConfigError, match="unknown parameter"):
         PandaWorld(no_such_knob=1)
     assert SimConfig().demo_steps_per_sample == 12
 
@@ -216,7 +216,7 @@ def test_the_table_top_is_smooth_and_the_cup_a_5_cm_espresso_cup(world):
     assert stage.client.getDynamicsInfo(stage.table, -1)[1] == pytest.approx(0.4)
     lo, hi = stage.client.getAABB(stage.cup)
     assert 0.05 <= hi[0] - lo[0] <= 0.055  # 5 cm plus pybullet's collision margin
-    with pytest.raises(SpecError, match="table_friction"):
+    with pytest.raises(ConfigError, match="table_friction"):
         PandaWorld(table_friction=0.0)
 
 
@@ -262,7 +262,7 @@ def test_the_grasp_goes_on_once_the_fingers_have_stopped():
     # fingers closing on nothing come to rest at their limit later (measured 24 steps saved: ~0.4 s)
     assert 0 < missed_b.sim_steps - missed_a.sim_steps < b.sim_steps - a.sim_steps
     assert not missed_a.holding.any()
-    with pytest.raises(SpecError, match="close_min_s"):
+    with pytest.raises(ConfigError, match="close_min_s"):
         PandaWorld(close_min_s=0.6)
 
 

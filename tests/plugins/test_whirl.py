@@ -11,7 +11,7 @@ import torch
 from viewil_whirl.vae import CorrectionVAE
 from viewil_whirl.whirl import WhirlExplorer
 
-from view_core.errors import AskTellOrderError, ShapeError, SpecError
+from view_core.errors import AskTellOrderError, ConfigError, ShapeError
 from view_core.interfaces import ExplorationProblem
 from view_core.model import Box, Feedback, ObjectTrack, Plan, Prior, RolloutResult, Subtask, Trajectory
 from view_core.registry import Registry
@@ -141,16 +141,16 @@ def test_registered_as_whirl_and_constructed_by_the_registry():
     ],
 )
 def test_rejects_bad_parameters_naming_them(field, value):
-    with pytest.raises(SpecError, match=field) as info:
+    with pytest.raises(ConfigError, match=field) as info:
         whirl(FakeWorld("pick", noise_m=0.04, seed=0), **{field: value})
     assert info.value.key == field
 
 
 def test_rejects_a_bad_seed_and_problem():
     world = FakeWorld("pick", noise_m=0.04, seed=0)
-    with pytest.raises(SpecError, match="seed"):
+    with pytest.raises(ConfigError, match="seed"):
         whirl(world, seed=-1)
-    with pytest.raises(SpecError, match="problem"):
+    with pytest.raises(ConfigError, match="problem"):
         WhirlExplorer(world, registry=Registry(), seed=0)
 
 
@@ -337,8 +337,8 @@ def test_done_exactly_when_the_fake_world_is_solved():
     for _ in range(300):
         plan = ex.ask()
         ex.tell(world.feedback(plan))
-        assert ex.done is world.solved(plan, ex.freeze_m)
+        assert ex.done is world.solved(plan, ex.params.freeze_m)
         if ex.done:
             break
-    assert ex.done and world.solved(ex.solution, ex.freeze_m)
+    assert ex.done and world.solved(ex.solution, ex.params.freeze_m)
     assert ex.rollouts > 20 and ex.refits >= 1  # it took learning: the prior and the first batch did not solve it

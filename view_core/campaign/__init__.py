@@ -1,8 +1,12 @@
 """Ablation campaigns: TOML specs expanded into seeded trials, run serially or on Ray, stored in SQLite.
 
-- ``load_spec(path, registry=...)`` / ``parse_spec(text)`` -> ``CampaignSpec`` (validated; plugin names checked).
+- ``load_spec(path, registry=...)`` / ``parse_spec(text)`` -> ``CampaignSpec`` (validated); ``check_plugins(spec,
+  registry)``: every plugin the trials will create loaded and its parameter values checked, before the first trial.
 - ``expand(spec)`` / ``expand_training(spec)`` -> ``PlannedTrial`` (key, seed, ``LearnConfig``); ``trial_seed``.
-- ``ResultStore(path)``: the WAL results database (campaigns, runs, trials, rollouts, artifacts).
+- ``ResultStore(path)``: the WAL results database (campaigns, runs, trials, rollouts, artifacts); its rows are the
+  dataclasses ``CampaignRow``, ``RunRow``, ``TrialRow``, ``RolloutRow``, ``ArtifactRow``; the driver writes
+  ``TrialRecord``s.
+- ``TrialWorker``: runs one trial at a time, owning its robot and its ``DemoCache``; reports a ``TrialAttempt``.
 - ``SerialBackend`` / ``RayBackend``: run trials with retries and per-trial timeouts (``RetryPolicy``).
 - ``run_campaign(spec, backend=..., db_path=...)``: plan, skip what is stored, run, stream into the store.
 - ``export(db, out)``: CSV / Parquet of trials or rollouts.
@@ -11,14 +15,25 @@
 from view_core.campaign.driver import ProgressState, RichProgress, RunSummary, default_db_path, run_campaign
 from view_core.campaign.export import export
 from view_core.campaign.grid import PlannedTrial, cells, count_trials, expand, expand_training, trial_seed
-from view_core.campaign.runner import Backend, CampaignError, RayBackend, RetryPolicy, SerialBackend, ray_temp_dir
+from view_core.campaign.rows import ArtifactRow, CampaignRow, RolloutRow, RunRow, TrialRecord, TrialRow
+from view_core.campaign.runner import (
+    Backend,
+    Batch,
+    CampaignError,
+    RayBackend,
+    RetryPolicy,
+    SerialBackend,
+    ray_temp_dir,
+)
 from view_core.campaign.spec import CampaignSpec, check_plugins, load_spec, parse_spec
-from view_core.campaign.store import ResultStore, TrialRecord
-from view_core.campaign.worker import DEFAULT_ROBOT_FACTORY, DEFAULT_TRIAL_FN, TrialWorker
+from view_core.campaign.store import ResultStore
+from view_core.campaign.worker import DEFAULT_ROBOT_FACTORY, DEFAULT_TRIAL_FN, TrialAttempt, TrialWorker
 
 __all__ = [
+    "ArtifactRow",
     "Backend",
     "CampaignError",
+    "CampaignRow",
     "CampaignSpec",
     "DEFAULT_ROBOT_FACTORY",
     "DEFAULT_TRIAL_FN",
@@ -27,10 +42,15 @@ __all__ = [
     "RayBackend",
     "ResultStore",
     "RetryPolicy",
+    "Batch",
     "RichProgress",
+    "RolloutRow",
+    "RunRow",
     "RunSummary",
     "SerialBackend",
+    "TrialAttempt",
     "TrialRecord",
+    "TrialRow",
     "TrialWorker",
     "cells",
     "check_plugins",

@@ -18,10 +18,10 @@ from typing import Any
 from view_core.campaign.grid import MAIN, TRAIN, PlannedTrial, count_trials, expand, expand_training
 from view_core.campaign.meta import run_metadata
 from view_core.campaign.residual import fit_residual
-from view_core.campaign.runner import Backend, RetryPolicy
+from view_core.campaign.runner import Backend, Batch, RetryPolicy
 from view_core.campaign.spec import CampaignSpec
 from view_core.campaign.store import ResultStore, TrialRecord
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 from view_core.registry import Registry
 
 __all__ = ["run_campaign", "RunSummary", "ProgressState", "default_db_path", "RichProgress", "LineProgress"]
@@ -165,7 +165,7 @@ def _check_conflicts(store: ResultStore, campaign_id: int, trials: list[PlannedT
     ]
     if bad:
         t, old = bad[0]
-        raise SpecError(
+        raise ConfigError(
             f"{db_path}: holds {len(bad)} trial(s) of this campaign run with a different configuration or seed, "
             f"e.g. {t.key} (stored config {old.config_hash}, seed {old.seed}; the spec gives {t.config.digest()}, "
             f"seed {t.seed}); use another --db or restore the spec",
@@ -214,7 +214,7 @@ def _run_stage(
                 observer(state)
 
     policy = RetryPolicy(timeout_s=spec.campaign.timeout_s, retries=spec.campaign.retries)
-    backend.run(todo, policy, emit, on_running, artifacts)
+    backend.run(Batch(todo, policy, emit, on_running, artifacts))
     state.running = 0
     return state
 
@@ -242,7 +242,7 @@ def run_campaign(
         known = store.campaign(spec.name)
         if known is not None:  # refuse a changed experiment before the stored spec is touched
             plain = [t for t in expand(spec, residual_path="-") if not spec.uses_residual(t.variant)]
-            _check_conflicts(store, int(known["id"]), expand_training(spec) + plain, db)
+            _check_conflicts(store, known.id, expand_training(spec) + plain, db)
         campaign_id = store.ensure_campaign(spec, expected=count_trials(spec))
         meta = run_metadata(
             backend=backend.name,

@@ -7,12 +7,12 @@
 from __future__ import annotations
 
 import csv
-import json
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Literal
 
 from view_core.campaign.store import ResultStore
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 
 __all__ = ["export", "table_rows"]
 
@@ -22,28 +22,24 @@ _DROP = ("waypoints_json",)
 
 
 def table_rows(store: ResultStore, table: Table, campaign: str | None = None) -> list[dict[str, Any]]:
-    """Rows of ``table`` as flat dicts (JSON columns expanded where they are small)."""
-    ids = {c["id"]: c["name"] for c in store.campaigns()}
+    """Rows of ``table`` as flat dicts, columns in the database's order (the cell's axes expanded for trials)."""
+    ids = {c.id: c.name for c in store.campaigns()}
     cid = None
     if campaign is not None:
         cid = next((i for i, n in ids.items() if n == campaign), None)
         if cid is None:
-            raise SpecError(
+            raise ConfigError(
                 f"{store.path}: no campaign {campaign!r}; it holds {', '.join(ids.values()) or 'none'}",
                 source=str(store.path),
                 key="campaign",
             )
     if table == "rollouts":
-        return store.rollouts(cid)
+        return [asdict(r) for r in store.rollouts(cid)]
     rows = []
     for row in store.trials(cid):
-        out: dict[str, Any] = {"campaign": ids[row["campaign_id"]]}
-        for key, value in row.items():
-            if key in _DROP:
-                continue
-            out[key] = value
-        for axis, value in json.loads(row["cell_json"]).items():
-            out[f"axis_{axis}"] = value
+        out: dict[str, Any] = {"campaign": ids[row.campaign_id]}
+        out.update((key, value) for key, value in asdict(row).items() if key not in _DROP)
+        out.update((f"axis_{axis}", value) for axis, value in row.cell.items())
         rows.append(out)
     return rows
 
@@ -53,12 +49,12 @@ def export(db_path: str | Path, out: str | Path, *, table: Table = "trials", cam
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".csv", ".parquet"):
-        raise SpecError(f"--out {out}: expected a .csv or .parquet file name, got suffix {out.suffix!r}", key="out")
+        raise ConfigError(f"--out {out}: expected a .csv or .parquet file name, got suffix {out.suffix!r}", key="out")
     if table not in ("trials", "rollouts"):
-        raise SpecError(f"--table: expected trials or rollouts, got {table!r}", key="table")
+        raise ConfigError(f"--table: expected trials or rollouts, got {table!r}", key="table")
     db_path = Path(db_path)
     if not db_path.exists():
-        raise SpecError(f"--db {db_path}: no such results database", source=str(db_path), key="db")
+        raise ConfigError(f"--db {db_path}: no such results database", source=str(db_path), key="db")
     with ResultStore(db_path) as store:
         rows = table_rows(store, table, campaign)
     columns: list[str] = []
@@ -75,7 +71,7 @@ def export(db_path: str | Path, out: str | Path, *, table: Table = "trials", cam
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError as exc:
-        raise SpecError(
+        raise ConfigError(
             "pyarrow is needed to write Parquet: pip install pyarrow (or 'viewil[dev]')", key="out"
         ) from exc
     data = {c: [r.get(c) for r in rows] for c in columns}

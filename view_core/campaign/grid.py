@@ -18,7 +18,7 @@ import numpy as np
 
 from view_core.campaign.spec import CampaignSpec
 from view_core.config import LearnConfig
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 
 __all__ = ["PlannedTrial", "cells", "trial_seed", "format_value", "expand", "expand_training", "count_trials"]
 
@@ -84,7 +84,7 @@ def _planned(
     try:
         config = LearnConfig(**fields)
     except Exception as exc:  # parse_spec already built these; this guards specs assembled in code
-        raise SpecError(
+        raise ConfigError(
             f"{spec.source}: variants.{variant}: {exc}", source=spec.source, key=f"variants.{variant}"
         ) from exc
     return PlannedTrial(
@@ -111,7 +111,7 @@ def expand(spec: CampaignSpec, *, residual_path: str | None = None) -> list[Plan
                 fields = spec.config_dict(variant, cell)
                 if spec.uses_residual(variant):
                     if residual_path is None or spec.residual is None:
-                        raise SpecError(
+                        raise ConfigError(
                             f"{spec.source}: variants.{variant}: uses the trained residual but none was given "
                             "(run the training stage first)",
                             source=spec.source,

@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from view_core.campaign.grid import TRAIN, trial_seed
+from view_core.campaign.rows import TrialRow
 from view_core.campaign.spec import CampaignSpec
 from view_core.campaign.store import ResultStore
 from view_core.interfaces import Residual
@@ -31,15 +33,15 @@ __all__ = ["training_pairs", "fit_residual", "ARTIFACT_NAME"]
 ARTIFACT_NAME = "residual"
 
 
-def training_pairs(rows: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+def training_pairs(rows: Sequence[TrialRow]) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
     """Training trial rows -> (priors_m (N, 3), solved_m (N, 3), counts of used / skipped trials)."""
     priors, solved = [], []
     counts = {"trials": len(rows), "solved": 0, "used": 0, "mismatched_rows": 0}
     for row in rows:
-        if row["status"] != "done" or not row["success"] or not row["waypoints_json"]:
+        if row.status != "done" or not row.success or not row.waypoints_json:
             continue
         counts["solved"] += 1
-        wps = json.loads(row["waypoints_json"])
+        wps = row.waypoint_sets
         prior, solution = wps.get("prior_waypoints_m"), wps.get("solution_waypoints_m")
         if solution is None or prior is None or len(prior) != len(solution):
             counts["mismatched_rows"] += 1
@@ -90,14 +92,14 @@ def fit_residual(
             f"campaign {spec.name!r}: none of the {counts['trials']} training trials was solved "
             f"({counts['mismatched_rows']} had a solution whose rows differ from the prior): nothing to train on"
         )
-    used = sorted(r["key"] for r in rows if r["status"] == "done" and r["success"])
+    used = sorted(r.key for r in rows if r.status == "done" and r.success)
     digest = hashlib.sha256(
         json.dumps([spec.residual.model_dump(mode="json"), used, priors.tolist(), solved.tolist()]).encode()
     ).hexdigest()[:12]
     path = (run_dir / "residual" / f"{spec.residual.plugin}-{digest}.model").resolve()
     known = store.artifact(campaign_id, ARTIFACT_NAME)
-    if known and known["path"] == str(path) and path.exists() and _file_sha256(path) == known["sha256"]:
-        return path, json.loads(known["meta_json"])
+    if known and known.path == str(path) and path.exists() and _file_sha256(path) == known.sha256:
+        return path, known.meta
     seed = trial_seed(spec.campaign.seed, f"residual|{spec.residual.seed}")
     model: Residual = registry.create("residuals", spec.residual.plugin, seed=seed, **spec.residual.params)
     stats = model.fit(priors, solved)

@@ -29,10 +29,17 @@ from typing import Any
 
 from view_core.campaign.grid import PlannedTrial
 from view_core.campaign.store import TrialRecord
-from view_core.campaign.worker import DEFAULT_ROBOT_FACTORY, DEFAULT_TRIAL_FN, TrialWorker, resolve
-from view_core.errors import ViewilError
+from view_core.campaign.worker import (
+    DEFAULT_ROBOT_FACTORY,
+    DEFAULT_TRIAL_FN,
+    TrialAttempt,
+    TrialWorker,
+    WorkerInfo,
+    resolve,
+)
+from view_core.errors import ConfigError, ViewilError
 
-__all__ = ["RetryPolicy", "Backend", "SerialBackend", "RayBackend", "CampaignError", "ray_temp_dir"]
+__all__ = ["Batch", "RetryPolicy", "Backend", "SerialBackend", "RayBackend", "CampaignError", "ray_temp_dir"]
 
 Emit = Callable[[PlannedTrial, TrialRecord], None]
 OnRunning = Callable[[int], None]
@@ -52,6 +59,19 @@ class RetryPolicy:
     retries: int = 2
 
 
+@dataclass(frozen=True)
+class Batch:
+    """One ``Backend.run``: the trials, the retry policy, where records go (``emit``), the running count's observer
+    (``on_running``) and the artifacts (residual models) the trials need, by name.
+    """
+
+    trials: Sequence[PlannedTrial]
+    policy: RetryPolicy
+    emit: Emit
+    on_running: OnRunning | None = None
+    artifacts: dict[str, bytes] | None = None
+
+
 def ray_temp_dir(run_dir: str | Path) -> Path:
     """``<run_dir>/ray`` when Ray's socket paths under it fit the unix limit, else a short per-run-folder path."""
     candidate = Path(run_dir).resolve() / "ray"
@@ -63,6 +83,18 @@ def ray_temp_dir(run_dir: str | Path) -> Path:
 
 def _attempt_error(attempt: int, where: str, error: str) -> str:
     return f"attempt {attempt} ({where}): {error}"
+
+
+def _done(out: TrialAttempt, attempts: int) -> TrialRecord:
+    return TrialRecord(
+        status="done",
+        result=out.result,
+        error=None,
+        attempts=attempts,
+        node=out.node,
+        worker_pid=out.pid,
+        wall_s=out.wall_s,
+    )
 
 
 def _failed(trial: PlannedTrial, errors: list[str], attempts: int) -> TrialRecord:
@@ -98,15 +130,8 @@ class Backend(ABC):
         """Release workers. Safe to call twice."""
 
     @abstractmethod
-    def run(
-        self,
-        trials: Sequence[PlannedTrial],
-        policy: RetryPolicy,
-        emit: Emit,
-        on_running: OnRunning | None = None,
-        artifacts: dict[str, bytes] | None = None,
-    ) -> None:
-        """Run every trial to a record (done or failed) and ``emit`` each as it finishes."""
+    def run(self, batch: Batch) -> None:
+        """Run every trial of the batch to a record (done or failed) and ``emit`` each as it finishes."""
 
 
 class SerialBackend(Backend):
@@ -134,16 +159,10 @@ class SerialBackend(Backend):
     def close(self) -> None:
         self._worker.close()
 
-    def run(
-        self,
-        trials: Sequence[PlannedTrial],
-        policy: RetryPolicy,
-        emit: Emit,
-        on_running: OnRunning | None = None,
-        artifacts: dict[str, bytes] | None = None,
-    ) -> None:
+    def run(self, batch: Batch) -> None:
+        trials, policy, emit, on_running = batch.trials, batch.policy, batch.emit, batch.on_running
         info = self._worker.info()
-        where = f"{info['host']} pid {info['pid']}"
+        where = f"{info.host} pid {info.pid}"
         for trial in trials:
             errors: list[str] = []
             if on_running:
@@ -152,21 +171,10 @@ class SerialBackend(Backend):
                 out = self._worker.run(
                     trial.key, trial.config.model_dump(mode="json"), trial.seed, timeout_s=policy.timeout_s
                 )
-                if out["ok"]:
-                    emit(
-                        trial,
-                        TrialRecord(
-                            status="done",
-                            result=out["result"],
-                            error=None,
-                            attempts=attempt,
-                            node=out["node"],
-                            worker_pid=out["pid"],
-                            wall_s=out["wall_s"],
-                        ),
-                    )
+                if out.result is not None:
+                    emit(trial, _done(out, attempt))
                     break
-                errors.append(_attempt_error(attempt, where, out["error"]))
+                errors.append(_attempt_error(attempt, where, out.error or "?"))
             else:
                 emit(trial, _failed(trial, errors, policy.retries + 1))
             if on_running:
@@ -236,7 +244,7 @@ class RayBackend(Backend):
         startup_timeout_s: float = 300.0,
     ) -> None:
         if workers is not None and workers < 1:
-            raise ValueError(f"RayBackend.workers: expected >= 1, got {workers}")
+            raise ConfigError(f"RayBackend.workers: expected >= 1, got {workers}", key="workers")
         resolve(trial_fn)
         self.trial_fn = trial_fn
         self.robot_factory = robot_factory
@@ -335,14 +343,14 @@ class RayBackend(Backend):
             self._owns_ray = False
 
     # the loop ----------------------------------------------------------------------------------------------------
-    def run(
-        self,
-        trials: Sequence[PlannedTrial],
-        policy: RetryPolicy,
-        emit: Emit,
-        on_running: OnRunning | None = None,
-        artifacts: dict[str, bytes] | None = None,
-    ) -> None:
+    def run(self, batch: Batch) -> None:
+        trials, policy, emit, on_running, artifacts = (
+            batch.trials,
+            batch.policy,
+            batch.emit,
+            batch.on_running,
+            batch.artifacts,
+        )
         if not trials:
             return
         self._start()
@@ -407,7 +415,7 @@ class RayBackend(Backend):
                     slot = pings[ref]
                     slot.ready_ref = None
                     try:
-                        info = ray.get(ref)
+                        info: WorkerInfo = ray.get(ref)
                     except RayError as exc:
                         start_failures += 1
                         last_start_error = str(exc).splitlines()[0]
@@ -416,33 +424,20 @@ class RayBackend(Backend):
                         self._drop(slot, replace=True)
                         continue
                     slot.ready = True
-                    slot.where = f"node {info['node'][:8]} pid {info['pid']}"
+                    slot.where = f"node {info.node[:8]} pid {info.pid}"
                     start_failures = 0
                     continue
                 flight.slot.busy = False
                 try:
-                    out = ray.get(ref)
+                    out: TrialAttempt = ray.get(ref)
                 except RayError as exc:  # the actor or its node died: replace it, retry the trial elsewhere
                     self._drop(flight.slot, replace=True)
                     fail(flight, f"worker lost: {type(exc).__name__}: {str(exc).splitlines()[0]}")
                     continue
-                if out["ok"]:
-                    finished.append(
-                        (
-                            flight.trial,
-                            TrialRecord(
-                                status="done",
-                                result=out["result"],
-                                error=None,
-                                attempts=flight.attempt,
-                                node=out["node"],
-                                worker_pid=out["pid"],
-                                wall_s=out["wall_s"],
-                            ),
-                        )
-                    )
+                if out.result is not None:
+                    finished.append((flight.trial, _done(out, flight.attempt)))
                 else:
-                    fail(flight, out["error"])
+                    fail(flight, out.error or "?")
             now = time.monotonic()
             for ref, flight in list(inflight.items()):
                 if now - flight.started > policy.timeout_s:

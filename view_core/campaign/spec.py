@@ -1,7 +1,10 @@
 """Campaign specs: a TOML file naming a base configuration, variants, grid axes, trials per cell and a seed scheme.
 
-A spec is validated completely before anything runs: unknown keys, wrong types, configurations that ``LearnConfig``
-rejects, and plugin names that are not registered are all reported with the file, the key and what was expected.
+A spec is validated completely before anything runs: unknown keys, wrong types and configurations that
+``LearnConfig`` rejects (``parse_spec``), then every plugin the trials will create, loaded and its parameter values
+checked against its ``Params`` model, nested plugins included, and every residual model file (``check_plugins``,
+which ``viewil campaign run`` calls before the first trial); problems are reported with the file, the key and what
+was expected.
 
 Format (every table but ``[campaign]`` and ``[variants]`` is optional)::
 
@@ -43,17 +46,19 @@ never on the variant, so every arm of a study sees the same scene and the same d
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import re
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from view_core.config import LearnConfig
-from view_core.errors import PluginError, SpecError
+from view_core.errors import ConfigError, PluginError
 from view_core.registry import Registry
 
 __all__ = ["CampaignMeta", "ResidualStage", "ReportSpec", "CampaignSpec", "load_spec", "parse_spec", "check_plugins"]
@@ -62,15 +67,6 @@ __all__ = ["CampaignMeta", "ResidualStage", "ReportSpec", "CampaignSpec", "load_
 RESERVED_VARIANT_KEYS = ("label", "use_residual")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _FIELDS = tuple(LearnConfig.model_fields)
-#: explorer_params keys that name plugins of another family: "sampler" / "*_sampler", "optimizer" / "*_optimizer"
-_NESTED_PLUGINS = {"sampler": "samplers", "optimizer": "optimizers"}
-
-
-def _nested_family(key: str) -> str | None:
-    for suffix, family in _NESTED_PLUGINS.items():
-        if key == suffix or key.endswith("_" + suffix):
-            return family
-    return None
 
 
 class _Strict(BaseModel):
@@ -154,10 +150,10 @@ class CampaignSpec(_Strict):
         return hashlib.sha256(blob).hexdigest()[:16]
 
 
-def _fail(source: str, problems: list[tuple[str, str]]) -> SpecError:
+def _fail(source: str, problems: list[tuple[str, str]]) -> ConfigError:
     lines = [f"{source}: {key}: {what}" for key, what in problems]
     head = lines[0] if len(lines) == 1 else f"{source}: {len(lines)} problems\n  " + "\n  ".join(lines)
-    return SpecError(head, source=source, key=problems[0][0])
+    return ConfigError(head, source=source, key=problems[0][0])
 
 
 _TABLES: dict[tuple[str, ...], type[BaseModel]] = {
@@ -269,11 +265,11 @@ def _semantic_problems(spec: CampaignSpec) -> list[tuple[str, str]]:
 
 
 def parse_spec(text: str, *, source: str = "<string>") -> CampaignSpec:
-    """Validate TOML text as a campaign spec (plugin names are checked by ``check_plugins``)."""
+    """Validate TOML text as a campaign spec (its plugins are checked by ``check_plugins``)."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{source}: not valid TOML: {exc}", source=source, key=None) from exc
+        raise ConfigError(f"{source}: not valid TOML: {exc}", source=source, key=None) from exc
     for key in ("source", "text"):
         if key in raw:
             raise _fail(source, [(key, f"unknown key; expected one of {', '.join(_top_level())}")])
@@ -292,88 +288,135 @@ def _top_level() -> list[str]:
 
 
 def load_spec(path: str | Path, *, registry: Registry | None = None) -> CampaignSpec:
-    """Read and validate a spec file; with a ``registry``, also check every plugin name it uses."""
+    """Read and validate a spec file; with a ``registry``, also check every plugin it uses (``check_plugins``)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise SpecError(f"{p}: cannot read the campaign spec: {exc.strerror}", source=str(p)) from exc
+        raise ConfigError(f"{p}: cannot read the campaign spec: {exc.strerror}", source=str(p)) from exc
     spec = parse_spec(text, source=str(p))
     if registry is not None:
         check_plugins(spec, registry)
     return spec
 
 
-def _plugin_uses(spec: CampaignSpec) -> list[tuple[str, str, str, dict[str, Any]]]:
-    """(where, family, name, constructor params) for every plugin the campaign's trials will create."""
+@dataclass(frozen=True)
+class _Use:
+    """One plugin the campaign's trials (or its training stage) will create, and where the spec sets it.
+
+    name_at: where its name is set ("variants.view.explorer"); params: its parameters, None for a plugin that is
+    loaded, not constructed (a trained residual: ``cls.load(path)``); params_at: parameter -> where it is set (the
+    tables merge one level deep, so one table can hold values from [base] and the variant); table_at: the table's
+    place when the parameter is not in it.
+    """
+
+    family: str
+    name: str
+    name_at: str
+    params: dict[str, Any] | None
+    params_at: dict[str, str]
+    table_at: str
+
+
+@dataclass(frozen=True)
+class _Problem:
+    key: str  # the spec key, as precise as known ("variants.view.explorer_params.n_regions")
+    text: str  # "where: what", the line after the file name
+
+
+def _origin(spec: CampaignSpec, variant: str, cell: dict[str, Any], key: str) -> str:
+    """Where the value of LearnConfig field ``key`` of ``variant`` at ``cell`` is set."""
+    if key in cell:
+        return f"axes.{key}"
+    return f"variants.{variant}.{key}" if key in spec.variants[variant] else f"base.{key}"
+
+
+def _param_origins(spec: CampaignSpec, variant: str, cell: dict[str, Any], table: str) -> dict[str, str]:
+    """Parameter -> where it is set, for the ``*_params`` table ``table`` (merged from [base] and the variant)."""
+    values = spec.config_dict(variant, cell).get(table) or {}
+    own = spec.variants[variant].get(table)
+    if table in cell or not isinstance(own, dict):
+        return dict.fromkeys(values, _origin(spec, variant, cell, table))
+    return {k: f"variants.{variant}.{table}" if k in own else f"base.{table}" for k in values}
+
+
+def _plugin_uses(spec: CampaignSpec) -> tuple[list[_Use], list[_Problem]]:
+    """Every plugin the campaign's trials will create (once per distinct name, parameters and place), and the
+    problems with the residual model files the variants name.
+    """
     from view_core.campaign.grid import cells
 
-    uses = []
+    uses: dict[str, _Use] = {}
+    problems: list[_Problem] = []
+
+    def add(use: _Use) -> None:
+        uses.setdefault(json.dumps(dataclasses.astuple(use), sort_keys=True, default=str), use)
+
     for variant in spec.variants:
         for cell in cells(spec):
             c = spec.config_dict(variant, cell)
-
-            def origin(key: str, cell: dict[str, Any] = cell, variant: str = variant) -> str:
-                if key in cell:
-                    return f"axes.{key}"
-                return f"variants.{variant}.{key}" if key in spec.variants[variant] else f"base.{key}"
-
-            robot = c.get("robot", LearnConfig.model_fields["robot"].default)
-            compressor = c.get("compressor", LearnConfig.model_fields["compressor"].default)
-            explorer = c.get("explorer", LearnConfig.model_fields["explorer"].default)
-            uses.append((origin("robot"), "robots", robot, dict(c.get("robot_params", {}))))
-            uses.append((origin("compressor"), "compressors", compressor, dict(c.get("compressor_params", {}))))
-            eparams = dict(c.get("explorer_params", {}))
-            uses.append((origin("explorer"), "explorers", explorer, eparams))
-            for key, value in eparams.items():
-                family = _nested_family(key)
-                if family is not None and isinstance(value, str):
-                    uses.append((f"{origin('explorer_params')}.{key}", family, value, {}))
+            at = {key: _origin(spec, variant, cell, key) for key in _FIELDS}
+            for family, field in (("robots", "robot"), ("compressors", "compressor"), ("explorers", "explorer")):
+                table = f"{field}_params"
+                name = str(c.get(field, LearnConfig.model_fields[field].default))
+                params = dict(c.get(table) or {})
+                add(_Use(family, name, at[field], params, _param_origins(spec, variant, cell, table), at[table]))
+            if spec.uses_residual(variant):
+                continue  # the training stage's residual, checked below: its model does not exist yet
             if c.get("residual"):
-                uses.append((origin("residual"), "residuals", c["residual"], {}))
+                add(_Use("residuals", str(c["residual"]), at["residual"], None, {}, at["residual"]))
+                if not c.get("residual_path"):
+                    what = "a residual needs residual_path, the file of a trained model (or use_residual = true)"
+                    problems.append(_Problem(at["residual"], f"{at['residual']}: {what}"))
+            path = c.get("residual_path")
+            if path and not Path(path).is_file():
+                where = at["residual_path"]
+                what = f"no such model file {path!r} (a relative path is read from {Path.cwd()})"
+                problems.append(_Problem(where, f"{where}: {what}"))
     if spec.residual is not None:
-        uses.append(("residual.plugin", "residuals", spec.residual.plugin, dict(spec.residual.params)))
-    return list({(w, f, n, json.dumps(p, sort_keys=True)): (w, f, n, p) for w, f, n, p in uses}.values())
+        params = dict(spec.residual.params)
+        add(_Use("residuals", spec.residual.plugin, "residual.plugin", params, {}, "residual.params"))
+    return list(uses.values()), problems
 
 
-def check_plugins(spec: CampaignSpec, registry: Registry, *, load: bool = False) -> None:
-    """Raise SpecError if the spec names a plugin that is not registered (listing the available ones).
-
-    With ``load``, also import each plugin and check its constructor accepts the spec's parameters, so a typo in a
-    parameter name fails here rather than in every trial.
-    """
-    problems: list[tuple[str, str]] = []
-    for where, family, name, params in _plugin_uses(spec):
-        available = registry.names(family)
-        if name not in available:
-            singular = family[:-1]
-            problems.append((where, f"unknown {singular} {name!r}; available: {', '.join(available) or '(none)'}"))
-            continue
-        if load:
-            problem = _check_params(registry, family, name, params)
-            if problem:
-                problems.append((where, problem))
-    if problems:
-        raise _fail(spec.source, list(dict.fromkeys(problems)))
-
-
-def _check_params(registry: Registry, family: str, name: str, params: dict[str, Any]) -> str | None:
-    import inspect
-
+def _check_use(use: _Use, registry: Registry) -> _Problem | None:
+    """Load the plugin and validate its parameters (nested plugins included); the first problem, or None."""
+    available = registry.names(use.family)
+    if use.name not in available:
+        what = f"unknown {use.family[:-1]} {use.name!r}; available: {', '.join(available) or '(none)'}"
+        return _Problem(use.name_at, f"{use.name_at}: {what}")
     try:
-        cls = registry.load(family, name)
-    except PluginError as exc:
-        return str(exc)
-    try:
-        sig = inspect.signature(cls)
-    except (TypeError, ValueError):  # a class whose signature cannot be read: leave it to the first trial
-        return None
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values()):
-        return None
-    unknown = sorted(k for k in params if k not in sig.parameters)
-    if unknown:
-        accepted = [p for p in sig.parameters if p not in ("problem", "registry", "seed", "bounds", "x0")]
-        return (
-            f"{family[:-1]} {name!r} has no parameter {', '.join(unknown)}; it accepts {', '.join(accepted) or 'none'}"
-        )
+        if use.params is None:
+            registry.load(use.family, use.name)
+        else:
+            registry.validate(use.family, use.name, use.params, where=use.table_at)
+    except ConfigError as exc:
+        text = str(exc)
+        top = (exc.key or "").split(".")[0]
+        at = use.params_at.get(top, use.table_at)
+        if at != use.table_at and text.startswith(f"{use.table_at}: "):
+            text = at + text[len(use.table_at) :]  # the bad value came from another table than the variant's
+        place = text.split(": ", 1)[0]
+        return _Problem(f"{place}.{exc.key}" if exc.key else place, text)
+    except PluginError as exc:  # it does not import, or does not implement its interface
+        return _Problem(use.name_at, f"{use.name_at}: {exc}")
     return None
+
+
+def check_plugins(spec: CampaignSpec, registry: Registry) -> None:
+    """Check every plugin the campaign's trials will create, before the first one runs.
+
+    For each variant at each grid cell: the robot, compressor, explorer and residual names are registered, each
+    plugin imports and implements its interface, and its parameter values pass its ``Params`` model, recursively
+    through the plugins it names (an explorer's sampler and optimizers; ``Registry.validate``); the ``[residual]``
+    stage's plugin and params likewise; and a variant's ``residual_path`` is an existing file. Raises ConfigError
+    naming the file, where the value is set (``variants.view.explorer_params``, ``axes.robot_params``,
+    ``base.compressor_params``), the plugin, the field and the value; ``key`` is the first problem's.
+    """
+    uses, problems = _plugin_uses(spec)
+    problems = [p for p in (_check_use(u, registry) for u in uses) if p is not None] + problems
+    if problems:
+        unique = list(dict.fromkeys(problems))
+        lines = [f"{spec.source}: {p.text}" for p in unique]
+        head = lines[0] if len(lines) == 1 else f"{spec.source}: {len(lines)} problems\n  " + "\n  ".join(lines)
+        raise ConfigError(head, source=spec.source, key=unique[0].key)

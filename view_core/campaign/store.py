@@ -9,6 +9,10 @@ Crash safety: a trial and its rollouts are written in one ``BEGIN IMMEDIATE`` tr
 so a driver killed at any moment (SIGKILL included) leaves every trial either fully written or absent; the unique
 ``(campaign_id, key)`` constraint makes a second write of the same trial impossible, and a resumed run skips what is
 there. Readers (``campaign status``, reports) may open the file while a driver writes.
+
+Rows come back as frozen dataclasses (``view_core.campaign.rows``: ``CampaignRow``, ``RunRow``, ``TrialRow``,
+``RolloutRow``, ``ArtifactRow``) holding the values as stored; a database of another schema version is refused with a
+ConfigError naming the file.
 """
 
 from __future__ import annotations
@@ -18,12 +22,22 @@ import sqlite3
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from view_core.campaign.grid import PlannedTrial
+from view_core.campaign.rows import (
+    ArtifactRow,
+    CampaignRow,
+    ExistingTrial,
+    RolloutRow,
+    RunRow,
+    TrialRecord,
+    TrialRow,
+    from_sql,
+)
 from view_core.campaign.spec import CampaignSpec
+from view_core.errors import ConfigError
 
 __all__ = ["ResultStore", "ExistingTrial", "TrialRecord", "SCHEMA_VERSION"]
 
@@ -136,30 +150,6 @@ _RESULT_COLUMNS = (
 )
 
 
-@dataclass(frozen=True)
-class ExistingTrial:
-    status: str
-    config_hash: str
-    seed: int
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrialRecord:
-    """What the driver writes for one finished trial.
-
-    result: a trial result as a dict (``TrialResult.to_dict()``) when the trial ran, else None;
-    attempts: how many times it was tried; node / worker_pid: where the attempt that produced it ran.
-    """
-
-    status: str
-    result: dict[str, Any] | None
-    error: str | None
-    attempts: int
-    node: str | None = None
-    worker_pid: int | None = None
-    wall_s: float | None = None
-
-
 class ResultStore:
     """One SQLite results database. Use as a context manager, or call ``close``."""
 
@@ -173,7 +163,13 @@ class ResultStore:
         self._db.execute("PRAGMA foreign_keys=ON")
         version = self._db.execute("PRAGMA user_version").fetchone()[0]
         if version not in (0, SCHEMA_VERSION):
-            raise RuntimeError(f"{self.path}: results schema version {version}; this viewil reads {SCHEMA_VERSION}")
+            self._db.close()
+            raise ConfigError(
+                f"{self.path}: results database schema version {version}; this viewil reads version "
+                f"{SCHEMA_VERSION}: use the viewil that wrote it, or another --db",
+                source=str(self.path),
+                key="db",
+            )
         self._db.executescript(_SCHEMA)
         self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
 
@@ -245,16 +241,17 @@ class ResultStore:
                 (time.time(), done, failed, wall_s, workers, run_id),
             )
 
-    def campaigns(self) -> list[dict[str, Any]]:
-        return [dict(r) for r in self._db.execute("SELECT * FROM campaigns ORDER BY id")]
+    def campaigns(self) -> list[CampaignRow]:
+        return [from_sql(CampaignRow, r) for r in self._db.execute("SELECT * FROM campaigns ORDER BY id")]
 
-    def campaign(self, name: str) -> dict[str, Any] | None:
+    def campaign(self, name: str) -> CampaignRow | None:
         row = self._db.execute("SELECT * FROM campaigns WHERE name = ?", (name,)).fetchone()
-        return None if row is None else dict(row)
+        return None if row is None else from_sql(CampaignRow, row)
 
-    def runs(self, campaign_id: int) -> list[dict[str, Any]]:
+    def runs(self, campaign_id: int) -> list[RunRow]:
         return [
-            dict(r) for r in self._db.execute("SELECT * FROM runs WHERE campaign_id = ? ORDER BY id", (campaign_id,))
+            from_sql(RunRow, r)
+            for r in self._db.execute("SELECT * FROM runs WHERE campaign_id = ? ORDER BY id", (campaign_id,))
         ]
 
     # trials ------------------------------------------------------------------------------------------------------
@@ -278,7 +275,7 @@ class ResultStore:
         """Write one finished trial and its rollouts atomically. False when the key is already stored (done, or
         failed without ``replace_failed``): nothing is written twice.
         """
-        res = record.result or {}
+        res = record.result
         config = trial.config
         cols: dict[str, Any] = {
             "campaign_id": campaign_id,
@@ -306,13 +303,13 @@ class ResultStore:
             "finished_at": time.time(),
         }
         for name in _RESULT_COLUMNS:
-            value = res.get(name)
+            value = getattr(res, name) if res is not None else None
             cols[name] = int(value) if isinstance(value, bool) else value
         if cols["wall_s"] is None:
             cols["wall_s"] = record.wall_s
-        if record.result is not None:
+        if res is not None:
             cols["waypoints_json"] = json.dumps(
-                {k: res.get(k) for k in ("prior_waypoints_m", "solution_waypoints_m", "true_waypoints_m")}
+                {k: getattr(res, k) for k in ("prior_waypoints_m", "solution_waypoints_m", "true_waypoints_m")}
             )
         names = ", ".join(cols)
         marks = ", ".join("?" for _ in cols)
@@ -332,19 +329,19 @@ class ResultStore:
                     [
                         (
                             trial_id,
-                            int(r["index"]),
-                            int(r["subtask"]),
-                            str(r["phase"]),
-                            float(r["score"]),
-                            json.dumps([float(x) for x in r["rewards"]]),
-                            json.dumps(r["positions_m"]),
-                            int(bool(r["holding_grasp"])),
-                            int(bool(r["physics_success"])),
-                            int(bool(r["object_lost"])),
-                            int(r["sim_steps"]),
-                            float(r["wall_s"]),
+                            int(r.index),
+                            int(r.subtask),
+                            str(r.phase),
+                            float(r.score),
+                            json.dumps([float(x) for x in r.rewards]),
+                            json.dumps(r.positions_m),
+                            int(bool(r.holding_grasp)),
+                            int(bool(r.physics_success)),
+                            int(bool(r.object_lost)),
+                            int(r.sim_steps),
+                            float(r.wall_s),
                         )
-                        for r in res.get("log") or []
+                        for r in (res.log if res is not None else [])
                     ],
                 )
         except sqlite3.IntegrityError as exc:
@@ -353,18 +350,13 @@ class ResultStore:
             raise
         return True
 
-    def trials(self, campaign_id: int | None = None, *, stage: str | None = None) -> list[dict[str, Any]]:
+    def trials(self, campaign_id: int | None = None, *, stage: str | None = None) -> list[TrialRow]:
         """Trial rows (every column), in key order."""
-        sql, args = "SELECT * FROM trials WHERE 1 = 1", list[Any]()
-        if campaign_id is not None:
-            sql += " AND campaign_id = ?"
-            args.append(campaign_id)
-        if stage is not None:
-            sql += " AND stage = ?"
-            args.append(stage)
-        return [dict(r) for r in self._db.execute(sql + " ORDER BY campaign_id, key", args)]
+        where, args = _filters("", campaign_id, stage)
+        sql = f"SELECT * FROM trials WHERE 1 = 1{where} ORDER BY campaign_id, key"
+        return [from_sql(TrialRow, r) for r in self._db.execute(sql, args)]
 
-    def rollouts(self, campaign_id: int | None = None, *, stage: str | None = None) -> list[dict[str, Any]]:
+    def rollouts(self, campaign_id: int | None = None, *, stage: str | None = None) -> list[RolloutRow]:
         """Rollout rows joined with their trial's identity (campaign, key, stage, variant, task, cell, seed)."""
         sql = (
             "SELECT c.name AS campaign, t.key, t.stage, t.variant, t.task, t.noise_std_m, t.cell_json, t.seed,"
@@ -372,14 +364,9 @@ class ResultStore:
             " r.object_lost, r.sim_steps, r.wall_s FROM rollouts r JOIN trials t ON t.id = r.trial_id"
             " JOIN campaigns c ON c.id = t.campaign_id WHERE 1 = 1"
         )
-        args: list[Any] = []
-        if campaign_id is not None:
-            sql += " AND t.campaign_id = ?"
-            args.append(campaign_id)
-        if stage is not None:
-            sql += " AND t.stage = ?"
-            args.append(stage)
-        return [dict(r) for r in self._db.execute(sql + " ORDER BY t.campaign_id, t.key, r.idx", args)]
+        where, args = _filters("t.", campaign_id, stage)
+        sql += where + " ORDER BY t.campaign_id, t.key, r.idx"
+        return [from_sql(RolloutRow, r) for r in self._db.execute(sql, args)]
 
     def counts(self, campaign_id: int) -> dict[str, dict[str, int]]:
         """Stage -> {"done": n, "failed": n}."""
@@ -400,15 +387,15 @@ class ResultStore:
                 (campaign_id, name, path, sha256, json.dumps(meta, sort_keys=True), time.time()),
             )
 
-    def artifact(self, campaign_id: int, name: str) -> dict[str, Any] | None:
+    def artifact(self, campaign_id: int, name: str) -> ArtifactRow | None:
         row = self._db.execute(
             "SELECT * FROM artifacts WHERE campaign_id = ? AND name = ?", (campaign_id, name)
         ).fetchone()
-        return None if row is None else dict(row)
+        return None if row is None else from_sql(ArtifactRow, row)
 
-    def artifacts(self, campaign_id: int) -> list[dict[str, Any]]:
+    def artifacts(self, campaign_id: int) -> list[ArtifactRow]:
         return [
-            dict(r)
+            from_sql(ArtifactRow, r)
             for r in self._db.execute("SELECT * FROM artifacts WHERE campaign_id = ? ORDER BY name", (campaign_id,))
         ]
 
@@ -416,3 +403,15 @@ class ResultStore:
     def integrity_check(self) -> str:
         """SQLite's own check: "ok" for an intact file."""
         return "; ".join(r[0] for r in self._db.execute("PRAGMA integrity_check"))
+
+
+def _filters(prefix: str, campaign_id: int | None, stage: str | None) -> tuple[str, list[Any]]:
+    """The ``AND ...`` clauses and their arguments selecting one campaign and/or stage of the trials table."""
+    sql, args = "", list[Any]()
+    if campaign_id is not None:
+        sql += f" AND {prefix}campaign_id = ?"
+        args.append(campaign_id)
+    if stage is not None:
+        sql += f" AND {prefix}stage = ?"
+        args.append(stage)
+    return sql, args

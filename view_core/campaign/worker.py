@@ -3,8 +3,12 @@
 A worker owns one robot (created from the registry by ``robot_factory`` and reused across trials with the same robot
 configuration; dropped and rebuilt after any failed trial, so one crash cannot poison the next trial) and calls the
 trial function, an importable ``"module:function"`` reference (default ``view_core.learn:run_trial``) with the
-signature ``fn(config, seed, *, registry, robot) -> TrialResult`` (``robot`` is left out when there is no factory).
-It never raises for a failing trial: it returns ``{"ok": False, "error": ...}``, and the backend decides to retry.
+signature ``fn(config, seed, *, registry, robot, demos) -> TrialResult`` (``robot`` and ``demos`` are left out when
+there is no factory). ``demos`` is the worker's ``DemoCache``: it lives as long as the worker, so each demonstration
+is recorded once on its robot however many variants replay it. A trial function may also return a dict with
+``TrialResult``'s fields (``TrialResult.to_dict()``).
+It never raises for a failing trial: it returns a ``TrialAttempt`` carrying the error, and the backend decides to
+retry.
 """
 
 from __future__ import annotations
@@ -19,23 +23,64 @@ import tempfile
 import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
 from view_core.config import LearnConfig
-from view_core.errors import ShapeError, SpecError
+from view_core.errors import ConfigError, ShapeError
 from view_core.interfaces import Robot
+from view_core.learn import DemoCache, TrialResult
 from view_core.registry import Registry
 
-__all__ = ["TrialWorker", "TrialTimeout", "resolve", "registry_robot", "DEFAULT_TRIAL_FN", "DEFAULT_ROBOT_FACTORY"]
+__all__ = [
+    "TrialWorker",
+    "TrialAttempt",
+    "WorkerInfo",
+    "TrialTimeout",
+    "resolve",
+    "registry_robot",
+    "DEFAULT_TRIAL_FN",
+    "DEFAULT_ROBOT_FACTORY",
+]
 
 DEFAULT_TRIAL_FN = "view_core.learn:run_trial"
 DEFAULT_ROBOT_FACTORY = "view_core.campaign.worker:registry_robot"
-#: fields a trial function's result must carry (``TrialResult`` has them all)
-REQUIRED_RESULT_FIELDS = ("success", "rollouts", "grasp_rollouts", "task_rollouts", "wall_s")
 _MAX_ERROR_CHARS = 4000
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorkerInfo:
+    """Where a worker runs (the Ray backend's readiness ping). node: the Ray node id, or the host name."""
+
+    node: str
+    pid: int
+    host: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialAttempt:
+    """One attempt at one trial, as the worker that ran it reports it: the result, or the error text.
+
+    error: the exception on the first line, then the traceback's tail; node / pid: where it ran; wall_s: how long.
+    """
+
+    key: str
+    node: str
+    pid: int
+    wall_s: float
+    result: TrialResult | None = None
+    error: str | None = None
+
+    def __post_init__(self) -> None:
+        if (self.result is None) == (self.error is None):
+            raise ShapeError(f"TrialAttempt {self.key!r}: expected a result or an error, not both or neither")
+
+    @property
+    def ok(self) -> bool:
+        return self.result is not None
 
 
 class TrialTimeout(TimeoutError):
@@ -43,20 +88,20 @@ class TrialTimeout(TimeoutError):
 
 
 def resolve(ref: str) -> Callable[..., Any]:
-    """'package.module:attribute' -> the attribute; SpecError naming the reference when it cannot be imported."""
+    """'package.module:attribute' -> the attribute; ConfigError naming the reference when it cannot be imported."""
     module_name, sep, attr = ref.partition(":")
     if not sep or not module_name or not attr:
-        raise SpecError(f"expected 'module:function', got {ref!r}", key="trial_fn")
+        raise ConfigError(f"expected 'module:function', got {ref!r}", key="trial_fn")
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
-        raise SpecError(f"cannot import {module_name!r} (from {ref!r}): {exc}", key="trial_fn") from exc
+        raise ConfigError(f"cannot import {module_name!r} (from {ref!r}): {exc}", key="trial_fn") from exc
     try:
         obj = getattr(module, attr)
     except AttributeError as exc:
-        raise SpecError(f"module {module_name!r} has no attribute {attr!r}", key="trial_fn") from exc
+        raise ConfigError(f"module {module_name!r} has no attribute {attr!r}", key="trial_fn") from exc
     if not callable(obj):
-        raise SpecError(f"{ref!r} is not callable", key="trial_fn")
+        raise ConfigError(f"{ref!r} is not callable", key="trial_fn")
     return obj
 
 
@@ -72,17 +117,13 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}\n{trace[-_MAX_ERROR_CHARS:]}"
 
 
-def _as_result_dict(result: Any) -> dict[str, Any]:
-    if hasattr(result, "to_dict"):
-        data = result.to_dict()
-    elif isinstance(result, dict):
-        data = dict(result)
-    else:
-        raise ShapeError(f"trial function returned {type(result).__name__}; expected a TrialResult or a dict")
-    missing = [k for k in REQUIRED_RESULT_FIELDS if k not in data]
-    if missing:
-        raise ShapeError(f"trial result lacks {', '.join(missing)}; expected the fields of TrialResult")
-    return dict(data)
+def _as_result(result: Any) -> TrialResult:
+    """The trial function's return value as a TrialResult (a dict of its fields is converted)."""
+    if isinstance(result, TrialResult):
+        return result
+    if isinstance(result, Mapping):
+        return TrialResult.from_dict(result)
+    raise ShapeError(f"trial function returned {type(result).__name__}; expected a TrialResult or a dict")
 
 
 class TrialWorker:
@@ -108,11 +149,12 @@ class TrialWorker:
         self._robot: Robot | None = None
         self._robot_key: str | None = None
         self._cache = Path(cache_dir or Path(tempfile.gettempdir()) / f"viewil-artifacts-{os.getuid()}")
+        self.demos = DemoCache()
         self.robots_created = 0
 
-    def info(self) -> dict[str, Any]:
+    def info(self) -> WorkerInfo:
         """Where this worker runs (the Ray backend's readiness ping)."""
-        return {"node": self.node_name(), "pid": os.getpid(), "host": socket.gethostname()}
+        return WorkerInfo(node=self.node_name(), pid=os.getpid(), host=socket.gethostname())
 
     def node_name(self) -> str:
         return socket.gethostname()
@@ -169,10 +211,10 @@ class TrialWorker:
         seed: int,
         artifacts: dict[str, bytes] | None = None,
         timeout_s: float | None = None,
-    ) -> dict[str, Any]:
-        """One attempt at one trial -> {"ok", "result" | "error", "node", "pid", "wall_s"}."""
+    ) -> TrialAttempt:
+        """One attempt at one trial: its result, or the error it raised (never raises itself)."""
         t0 = time.perf_counter()
-        base = {"key": key, "node": self.node_name(), "pid": os.getpid()}
+        node, pid = self.node_name(), os.getpid()
         try:
             with _alarm(timeout_s):
                 config = self._materialise(LearnConfig.model_validate(config_json), artifacts)
@@ -181,12 +223,12 @@ class TrialWorker:
                 robot = self._robot_for(config)
                 kwargs: dict[str, Any] = {"registry": self.registry}
                 if robot is not None:
-                    kwargs["robot"] = robot
-                result = _as_result_dict(self._trial_fn(config, seed, **kwargs))
+                    kwargs.update(robot=robot, demos=self.demos)
+                result = _as_result(self._trial_fn(config, seed, **kwargs))
         except Exception as exc:
             self.drop_robot()
-            return {**base, "ok": False, "error": _error_text(exc), "wall_s": time.perf_counter() - t0}
-        return {**base, "ok": True, "result": result, "wall_s": time.perf_counter() - t0}
+            return TrialAttempt(key=key, node=node, pid=pid, wall_s=time.perf_counter() - t0, error=_error_text(exc))
+        return TrialAttempt(key=key, node=node, pid=pid, wall_s=time.perf_counter() - t0, result=result)
 
     def close(self) -> None:
         self.drop_robot()

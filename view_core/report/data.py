@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from view_core.campaign.grid import MAIN, cells
+from view_core.campaign.rows import ArtifactRow, CampaignRow, RolloutRow, RunRow, TrialRow
 from view_core.campaign.spec import CampaignSpec
 from view_core.campaign.store import ResultStore
-from view_core.errors import SpecError
+from view_core.errors import ConfigError
 from view_core.report.stats import CellSummary, summarize
 
 __all__ = ["CampaignData", "load_campaigns"]
@@ -21,11 +21,11 @@ class CampaignData:
     """One campaign's spec, rows and summaries."""
 
     spec: CampaignSpec
-    row: dict[str, Any]
-    trials: list[dict[str, Any]]
-    rollouts: list[dict[str, Any]]
-    runs: list[dict[str, Any]]
-    artifacts: list[dict[str, Any]]
+    row: CampaignRow
+    trials: list[TrialRow]
+    rollouts: list[RolloutRow]
+    runs: list[RunRow]
+    artifacts: list[ArtifactRow]
     summaries: list[CellSummary]
 
     @property
@@ -34,35 +34,35 @@ class CampaignData:
 
     @property
     def expected(self) -> dict[str, int]:
-        return dict(json.loads(self.row["expected_json"]))
+        return self.row.expected
 
     def main(self) -> list[CellSummary]:
         return [s for s in self.summaries if s.stage == MAIN]
 
 
-def _spec_from_row(row: dict[str, Any]) -> CampaignSpec:
-    data = json.loads(row["spec_json"])
-    return CampaignSpec.model_validate({**data, "source": row["source"], "text": row["spec_toml"]})
+def _spec_from_row(row: CampaignRow) -> CampaignSpec:
+    data = json.loads(row.spec_json)
+    return CampaignSpec.model_validate({**data, "source": row.source, "text": row.spec_toml})
 
 
 def load_campaigns(db_path: str | Path, *, campaign: str | None = None, rollouts: bool = True) -> list[CampaignData]:
     """Every campaign in the database (or the one named), with its trials, rollouts, runs and summaries."""
     db_path = Path(db_path)
     if not db_path.exists():
-        raise SpecError(f"--db {db_path}: no such results database", source=str(db_path), key="db")
+        raise ConfigError(f"--db {db_path}: no such results database", source=str(db_path), key="db")
     out = []
     with ResultStore(db_path) as store:
         rows = store.campaigns()
         if campaign is not None:
-            rows = [r for r in rows if r["name"] == campaign]
+            rows = [r for r in rows if r.name == campaign]
             if not rows:
-                names = ", ".join(r["name"] for r in store.campaigns()) or "none"
-                raise SpecError(
+                names = ", ".join(r.name for r in store.campaigns()) or "none"
+                raise ConfigError(
                     f"{db_path}: no campaign {campaign!r}; it holds {names}", source=str(db_path), key="campaign"
                 )
         for row in rows:
             spec = _spec_from_row(row)
-            trials = store.trials(row["id"])
+            trials = store.trials(row.id)
             summaries = summarize(
                 trials,
                 variant_order=list(spec.variants),
@@ -74,9 +74,9 @@ def load_campaigns(db_path: str | Path, *, campaign: str | None = None, rollouts
                     spec=spec,
                     row=row,
                     trials=trials,
-                    rollouts=store.rollouts(row["id"], stage=MAIN) if rollouts else [],
-                    runs=store.runs(row["id"]),
-                    artifacts=store.artifacts(row["id"]),
+                    rollouts=store.rollouts(row.id, stage=MAIN) if rollouts else [],
+                    runs=store.runs(row.id),
+                    artifacts=store.artifacts(row.id),
                     summaries=summaries,
                 )
             )

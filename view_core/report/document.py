@@ -103,10 +103,10 @@ def _change_table(data: CampaignData) -> Block | None:
 
 
 def _errors(data: CampaignData, limit: int = 10) -> list[Block]:
-    failed = [t for t in data.trials if t["status"] == "failed"]
+    failed = [t for t in data.trials if t.status == "failed"]
     if not failed:
         return []
-    body = [[t["key"], str(t["attempts"]), (t["error"] or "").splitlines()[0][:200]] for t in failed[:limit]]
+    body = [[t.key, str(t.attempts), (t.error or "").splitlines()[0][:200]] for t in failed[:limit]]
     more = f" (first {limit} of {len(failed)})" if len(failed) > limit else ""
     return [Block("h3", f"Errored trials{more}"), Block("table", headers=["trial", "attempts", "error"], rows=body)]
 
@@ -114,17 +114,17 @@ def _errors(data: CampaignData, limit: int = 10) -> list[Block]:
 def _runs_table(data: CampaignData) -> Block:
     body = []
     for r in data.runs:
-        meta = json.loads(r["meta_json"])
+        meta = r.meta
         body.append(
             [
-                str(r["id"]),
-                r["backend"],
-                str(r["workers"] or "-"),
+                str(r.id),
+                r.backend,
+                str(r.workers or "-"),
                 meta.get("machine", {}).get("host", "?"),
-                _when(r["started_at"]),
-                _num(r["wall_s"], ".1f") if r["wall_s"] is not None else "interrupted",
-                str(r["trials_done"]),
-                str(r["trials_failed"]),
+                _when(r.started_at),
+                _num(r.wall_s, ".1f") if r.wall_s is not None else "interrupted",
+                str(r.trials_done),
+                str(r.trials_failed),
             ]
         )
     return Block(
@@ -140,7 +140,7 @@ def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Pa
         blocks.append(Block("p", c.description))
     counts: dict[str, int] = {}
     for t in data.trials:
-        counts[t["status"]] = counts.get(t["status"], 0) + 1
+        counts[t.status] = counts.get(t.status, 0) + 1
     expected = sum(data.expected.values())
     blocks.append(
         Block(
@@ -168,9 +168,9 @@ def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Pa
     if train:
         blocks += [Block("h3", "Residual training stage"), _cell_table(train, axes)]
     for art in data.artifacts:
-        meta = json.loads(art["meta_json"])
+        meta = art.meta
         stats = {k: v for k, v in meta.items() if k not in ("stats",)}
-        blocks.append(Block("p", f"Artifact `{art['name']}`: `{art['path']}` (sha256 {art['sha256'][:12]}…)"))
+        blocks.append(Block("p", f"Artifact `{art.name}`: `{art.path}` (sha256 {art.sha256[:12]}…)"))
         blocks.append(
             Block("code", json.dumps({**stats, "fit": meta.get("stats")}, indent=2, sort_keys=True), lang="json")
         )
@@ -181,7 +181,7 @@ def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Pa
 
 
 def _environment(datas: list[CampaignData]) -> list[Block]:
-    metas = [json.loads(r["meta_json"]) for d in datas for r in d.runs]
+    metas = [r.meta for d in datas for r in d.runs]
     if not metas:
         return []
     last = metas[-1]

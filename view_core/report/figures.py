@@ -13,7 +13,6 @@ Figures are built on ``matplotlib.figure.Figure`` directly (no pyplot state), so
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -25,6 +24,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from view_core.campaign.grid import format_value
+from view_core.campaign.rows import RolloutRow
 from view_core.report.data import CampaignData
 from view_core.report.stats import CellSummary, learning_curve, percent_change
 
@@ -221,9 +221,9 @@ def _change(data: CampaignData, out: Path) -> list[Path]:
     return _save(fig, out, f"{spec.name}-change")
 
 
-def rollout_score(row: dict[str, Any]) -> float:
+def rollout_score(row: RolloutRow) -> float:
     """A rollout's reward for learning curves: its score (the mean reward over the waypoints after the start)."""
-    return float(row["score"])
+    return float(row.score)
 
 
 def _learning(data: CampaignData, out: Path) -> list[Path] | None:
@@ -234,8 +234,8 @@ def _learning(data: CampaignData, out: Path) -> list[Path] | None:
     per_trial: dict[str, list[float]] = {}
     ident: dict[str, tuple[str, dict[str, Any]]] = {}
     for r in data.rollouts:
-        per_trial.setdefault(r["key"], []).append(rollout_score(r))
-        ident[r["key"]] = (r["variant"], json.loads(r["cell_json"]))
+        per_trial.setdefault(r.key, []).append(rollout_score(r))
+        ident[r.key] = (r.variant, r.cell)
     facet = spec.report.facet
     groups: dict[tuple[str, str], list[list[float]]] = {}
     for key, rewards in per_trial.items():

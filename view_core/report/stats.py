@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from view_core.campaign.rows import TrialRow
 
 __all__ = ["wilson", "mean_sem", "CellSummary", "summarize", "percent_change", "learning_curve"]
 
@@ -71,16 +73,16 @@ class CellSummary:
 
 
 def summarize(
-    rows: Sequence[dict[str, Any]],
+    rows: Sequence[TrialRow],
     *,
     variant_order: Sequence[str] = (),
     cell_order: Sequence[dict[str, Any]] = (),
     labels: dict[str, str] | None = None,
 ) -> list[CellSummary]:
     """Trial rows (``ResultStore.trials``) -> one summary per (stage, variant, cell), in the spec's order."""
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str, str], list[TrialRow]] = {}
     for row in rows:
-        groups.setdefault((row["stage"], row["variant"], row["cell_json"]), []).append(row)
+        groups.setdefault((row.stage, row.variant, row.cell_json), []).append(row)
     vrank = {v: i for i, v in enumerate(variant_order)}
     crank = {json.dumps(c, sort_keys=True): i for i, c in enumerate(cell_order)}
     srank = {"train": 0, "main": 1}
@@ -92,13 +94,13 @@ def summarize(
     out = []
     for stage, variant, cell in sorted(groups, key=order):
         group = groups[(stage, variant, cell)]
-        ran = [r for r in group if r["status"] == "done"]
-        solved = [r for r in ran if r["success"]]
+        ran = [r for r in group if r.status == "done"]
+        solved = [r for r in ran if r.success]
         k, n = len(solved), len(group)
         lo, hi = wilson(k, n)
-        rm, rs = mean_sem([r["rollouts"] for r in ran])
-        sm, ss = mean_sem([r["rollouts"] for r in solved])
-        walls = [r["wall_s"] for r in ran if r["wall_s"] is not None]
+        rm, rs = mean_sem(_values(r.rollouts for r in ran))
+        sm, ss = mean_sem(_values(r.rollouts for r in solved))
+        walls = [r.wall_s for r in ran if r.wall_s is not None]
         out.append(
             CellSummary(
                 stage=stage,
@@ -115,14 +117,19 @@ def summarize(
                 rollouts_sem=rs,
                 solved_rollouts_mean=sm,
                 solved_rollouts_sem=ss,
-                grasp_rollouts_mean=mean_sem([r["grasp_rollouts"] for r in ran])[0],
-                task_rollouts_mean=mean_sem([r["task_rollouts"] for r in ran])[0],
+                grasp_rollouts_mean=mean_sem(_values(r.grasp_rollouts for r in ran))[0],
+                task_rollouts_mean=mean_sem(_values(r.task_rollouts for r in ran))[0],
                 wall_mean_s=mean_sem(walls)[0],
                 wall_total_s=float(sum(walls)),
-                keys=sorted(r["key"] for r in group),
+                keys=sorted(r.key for r in group),
             )
         )
     return out
+
+
+def _values(column: Iterable[float | None]) -> list[float]:
+    """A result column of trials that ran, as floats (a missing value, which a done trial never has, is NaN)."""
+    return [math.nan if v is None else float(v) for v in column]
 
 
 def percent_change(baseline: float, treatment: float) -> float:
