@@ -12,6 +12,15 @@ metadata:
     app: viewil
 spec:
   rayVersion: "2.61.0"            # must match the ray in the image and on the driver
+  # the Ray autoscaler runs beside the head: it adds `sim` pods (up to maxReplicas) while actors wait for CPUs and
+  # removes idle ones; a campaign's actor pool grows into the new pods as they join
+  enableInTreeAutoscaling: true
+  autoscalerOptions:
+    upscalingMode: Default
+    idleTimeoutSeconds: 300
+    resources:
+      requests: { cpu: 500m, memory: 512Mi }
+      limits: { cpu: 500m, memory: 512Mi }
   headGroupSpec:
     rayStartParams:
       num-cpus: "0"               # the head schedules; trials run on the workers
@@ -34,7 +43,7 @@ spec:
               limits: { cpu: "1", memory: 2Gi }
   workerGroupSpecs:
     - groupName: sim
-      replicas: 4
+      replicas: 1                 # the start; the autoscaler sets it between minReplicas and maxReplicas
       minReplicas: 1
       maxReplicas: 16
       rayStartParams: {}
@@ -46,7 +55,9 @@ spec:
               env:
                 - name: OMP_NUM_THREADS
                   value: "1"
-              # one PyBullet world per CPU: a campaign starts as many actors as the cluster has CPUs
+              # one PyBullet world per CPU: a campaign runs one actor per CPU present (at most --workers) and adds
+              # actors as pods join; with --workers above the CPUs present, the driver asks the autoscaler for
+              # that many CPUs (ray.autoscaler.sdk.request_resources), which is what adds pods
               resources:
                 requests: { cpu: "4", memory: 4Gi }
                 limits: { cpu: "4", memory: 4Gi }

@@ -15,21 +15,35 @@ from view_core.errors import ConfigError
 __all__ = ["add_parsers"]
 
 
-def _positive(text: str) -> int:
+#: the most Ray actors / local CPUs a run may ask for (a cluster larger than this is a deliberate edit away)
+MAX_WORKERS = 4096
+
+
+def _positive(text: str, high: int | None = None) -> int:
+    """A plain positive integer ("5", not "5.0", "1e3" or "true"), at most ``high``."""
     try:
-        value = int(text)
+        value = int(text, 10)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from exc
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    if high is not None and value > high:
+        raise argparse.ArgumentTypeError(f"expected at most {high}, got {value}")
     return value
+
+
+def _workers(text: str) -> int:
+    return _positive(text, MAX_WORKERS)
+
+
+_workers.__name__ = "integer"
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from view_core.campaign import RayBackend, RichProgress, SerialBackend, default_db_path, load_spec, run_campaign
-    from view_core.campaign.driver import LineProgress
+    from view_core.campaign.driver import LineProgress, RunInterrupted
     from view_core.campaign.runner import ray_temp_dir
     from view_core.campaign.spec import check_plugins
     from view_core.registry import Registry
@@ -57,13 +71,31 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     console = Console(stderr=True)
     console.print(f"campaign [bold]{spec.name}[/bold] from {args.spec} -> {db} ({args.backend})", highlight=False)
-    if args.no_progress:
-        summary = run_campaign(spec, backend=backend, db_path=db, retry_failed=args.retry_failed, registry=registry)
-    else:
-        with RichProgress() if console.is_terminal else LineProgress() as bar:
-            summary = run_campaign(
-                spec, backend=backend, db_path=db, retry_failed=args.retry_failed, observer=bar, registry=registry
-            )
+
+    def notify(text: str) -> None:
+        console.print(f"note: {text}", highlight=False, markup=False)
+
+    common: dict[str, Any] = dict(
+        backend=backend,
+        db_path=db,
+        retry_failed=args.retry_failed,
+        extend=args.extend,
+        registry=registry,
+        notify=notify,
+    )
+    try:
+        if args.no_progress:
+            summary = run_campaign(spec, **common)
+        else:
+            with RichProgress() if console.is_terminal else LineProgress() as bar:
+                summary = run_campaign(spec, observer=bar, **common)
+    except RunInterrupted as exc:
+        console.print(
+            f"stopped by {exc.signame}: the run is recorded as interrupted; what finished is stored, and the same "
+            "command resumes it",
+            highlight=False,
+        )
+        return 143 if exc.signame == "SIGTERM" else 130
     console.print(
         f"{summary.done} done, {summary.failed} failed, {summary.skipped} already in the database; "
         f"{summary.wall_s:.1f} s on {summary.workers} worker(s)",
@@ -102,7 +134,8 @@ def _status_data(db: Path, campaign: str | None = None) -> list[dict[str, Any]]:
                 **counts,
                 "remaining": sum(s["remaining"] for s in stages.values()),
                 "stages": stages,
-                "running": any(r.finished_at is None for r in data.runs[-1:]),
+                "running": any(r.status == "running" for r in data.runs[-1:]),
+                "last_run": None if not data.runs else data.runs[-1].status,
                 "cells": [s.to_dict() for s in data.summaries],
             }
         )
@@ -121,7 +154,13 @@ def _print_status(db: Path, *, campaign: str | None = None, console: Any = None)
     if not console.is_terminal:
         console.width = max(console.width, 160)  # a pipe or a log file: do not squeeze the table into 80 columns
     for c in _status_data(db, campaign):
-        state = "a run is in progress or was interrupted" if c["running"] else "no run in progress"
+        state = {
+            None: "never run",
+            "running": "a run is in progress (or was killed)",
+            "finished": "the last run finished",
+            "interrupted": "the last run was interrupted",
+            "failed": "the last run failed",
+        }.get(c["last_run"], str(c["last_run"]))
         console.print(
             f"[bold]{c['campaign']}[/bold]: {c['done']} done, {c['failed']} failed, {c['remaining']} remaining "
             f"of {c['planned']} ({state})",
@@ -185,11 +224,18 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("spec", help="campaign TOML file (see campaigns/)")
     run.add_argument("--db", help="results database (default runs/<campaign>/results.db)")
     run.add_argument("--backend", choices=["ray", "serial"], default="ray")
-    run.add_argument("--workers", type=_positive, help="Ray actors (default: the cluster's CPUs)")
+    run.add_argument(
+        "--workers", type=_workers, help=f"Ray actors, at most {MAX_WORKERS} (default: the cluster's CPUs)"
+    )
     run.add_argument("--address", help="join this Ray cluster ('auto', 'ray://host:10001') instead of starting one")
-    run.add_argument("--num-cpus", type=_positive, help="CPUs a local Ray instance may use (default: all)")
+    run.add_argument("--num-cpus", type=_workers, help="CPUs a local Ray instance may use (default: all)")
     run.add_argument("--trials", type=_positive, help="override trials per cell (quick checks)")
     run.add_argument("--retry-failed", action="store_true", help="run trials recorded as failed again")
+    run.add_argument(
+        "--extend",
+        action="store_true",
+        help="grow the stored campaign (more trials per cell, new axis values or variants); recorded as an extension",
+    )
     run.add_argument("--no-progress", action="store_true", help="no live progress bar")
     run.add_argument("--trial-fn", default=DEFAULT_TRIAL_FN, help=argparse.SUPPRESS)
     run.add_argument("--robot-factory", default=DEFAULT_ROBOT_FACTORY, help=argparse.SUPPRESS)

@@ -4,16 +4,62 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
 
 from pydantic import ValidationError
 
 from view_core.errors import ViewilError
 
 __all__ = ["main", "build_parser"]
+
+#: the largest seed a command takes (seeds are stored as signed 64-bit integers)
+MAX_SEED = 2**63 - 1
+#: bounds of ``viewil bench``
+MAX_BENCH_ROLLOUTS = 100_000
+MAX_BENCH_TRIALS = 10_000
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (exit status 2), naming the command and the argument."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def int_arg(low: int, high: int) -> Callable[[str], int]:
+    """An argparse type: a plain integer in [low, high] ("5", not "5.0", "1e3" or "true")."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text, 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {value}")
+        return value
+
+    parse.__name__ = "integer"  # argparse names the type in "invalid integer value"
+    return parse
+
+
+def real_arg(low: float, high: float) -> Callable[[str], float]:
+    """An argparse type: a finite number in [low, high] (not inf, nan or "1e400")."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number in [{low}, {high}], got {text!r}") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"expected a finite number in [{low}, {high}], got {text!r}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
 
 
 def _json_line(obj: Any) -> None:
@@ -74,19 +120,35 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="viewil", description="VIEW: visual imitation learning with waypoints")
+    from view_core.config import MAX_BUDGET, MAX_NOISE_STD_M
+
+    parser = _Parser(prog="viewil", description="VIEW: visual imitation learning with waypoints")
     sub = parser.add_subparsers(dest="command", required=True)
 
+    from view_core.demo_record import add_parser as add_demo_parser
     from view_core.plugins_cli import add_parser as add_plugins_parser
+    from view_core.prior_cli import add_parser as add_prior_parser
 
     add_plugins_parser(sub)
+    add_demo_parser(sub)
+    add_prior_parser(sub)
 
     learn = sub.add_parser("learn", help="learn one task from one simulated demonstration")
     learn.add_argument("--task", choices=["pick", "push", "move"], required=True)
-    learn.add_argument("--noise", type=float, default=0.15, help="Gaussian prior noise sigma, metres (default 0.15)")
+    learn.add_argument(
+        "--noise",
+        type=real_arg(0.0, MAX_NOISE_STD_M),
+        default=0.15,
+        help=f"Gaussian prior noise sigma, metres, in [0, {MAX_NOISE_STD_M:g}] (default 0.15)",
+    )
     learn.add_argument("--noise-model", choices=["none", "gaussian", "tanh"], default="gaussian")
-    learn.add_argument("--seed", type=int, default=0)
-    learn.add_argument("--budget", type=int, default=100, help="rollouts in total (default 100)")
+    learn.add_argument("--seed", type=int_arg(0, MAX_SEED), default=0, help="trial seed, >= 0 (default 0)")
+    learn.add_argument(
+        "--budget",
+        type=int_arg(1, MAX_BUDGET),
+        default=100,
+        help=f"rollouts in total, in [1, {MAX_BUDGET:,}] (default 100)",
+    )
     learn.add_argument("--compressor", default="squishe")
     learn.add_argument("--explorer", default="view")
     learn.add_argument("--robot", default="pybullet-panda")
@@ -98,9 +160,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="rollout and trial timings of a simulated robot")
     bench.add_argument("--robot", default="pybullet-panda")
-    bench.add_argument("--rollouts", type=int, default=30, help="rollouts timed per task")
-    bench.add_argument("--trials", type=int, default=5, help="learn trials timed per task")
-    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument(
+        "--rollouts", type=int_arg(1, MAX_BENCH_ROLLOUTS), default=30, help="rollouts timed per task (default 30)"
+    )
+    bench.add_argument(
+        "--trials", type=int_arg(1, MAX_BENCH_TRIALS), default=5, help="learn trials timed per task (default 5)"
+    )
+    bench.add_argument(
+        "--seed", type=int_arg(0, MAX_SEED - MAX_BENCH_TRIALS), default=0, help="first seed (trials use seed + i)"
+    )
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_cmd_bench)
 

@@ -21,6 +21,7 @@ __all__ = [
     "ConfigError",
     "NotFittedError",
     "ModelFileError",
+    "RecordingError",
     "RobotNotConnectedError",
 ]
 
@@ -88,6 +89,16 @@ class ModelFileError(ViewilError, ValueError):
     def __init__(self, message: str, *, path: str | Path) -> None:
         super().__init__(message)
         self.path = Path(path)
+
+
+class RecordingError(ViewilError, ValueError):
+    """A recording is missing, corrupt or inconsistent; ``path`` is the offending file, ``frame`` its frame or None."""
+
+    def __init__(self, message: str, *, path: str | Path, frame: int | None = None) -> None:
+        where = f"{path}" if frame is None else f"{path} (frame {frame})"
+        super().__init__(f"{where}: {message}")
+        self.path = Path(path)
+        self.frame = frame
 
 
 class RobotNotConnectedError(ViewilError, RuntimeError):

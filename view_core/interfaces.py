@@ -356,11 +356,15 @@ class HandDetector(Configured, ABC):
 
 @dataclass(frozen=True, kw_only=True)
 class ObjectDetection:
-    """tag: class label; box_px: (4,) x0, y0, x1, y1."""
+    """tag: class label; box_px: (4,) x0, y0, x1, y1; mask: (H, W) bool, the object's pixels, or None;
+    centroid_px: (2,) (u, v) of those pixels, or None (detectors that give only a box leave both None).
+    """
 
     tag: str
     box_px: np.ndarray
     score: float
+    mask: np.ndarray | None = None
+    centroid_px: np.ndarray | None = None
 
 
 class ObjectDetector(Configured, ABC):

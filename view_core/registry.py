@@ -43,6 +43,7 @@ INSTALL_HINTS = {
     "rtde_control": "viewil[ur]",
     "rtde_receive": "viewil[ur]",
     "pyrealsense2": "viewil[realsense]",
+    "cv2": "viewil[vision]",
 }
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from view_core.model import Camera
 
-__all__ = ["CameraRig", "look_at"]
+__all__ = ["CameraRig", "look_at", "depth_from_zbuffer", "NEAR_M", "FAR_M"]
 
 NEAR_M = 0.05
 FAR_M = 5.0
@@ -55,24 +55,35 @@ class CameraRig:
         self._view: Any = None
         self._proj: Any = None
 
+    def matrices(self, client: Any) -> tuple[Any, Any]:
+        """The (view, projection) matrices pybullet renders for this camera (computed once, then cached)."""
+        if self._view is None:
+            cam = self.camera
+            self._view = client.computeViewMatrix(self._eye, self._target, [0.0, 0.0, 1.0])
+            self._proj = client.computeProjectionMatrixFOV(self._fov, cam.width_px / cam.height_px, NEAR_M, FAR_M)
+        return self._view, self._proj
+
     def render(self, client: Any) -> tuple[np.ndarray, np.ndarray]:
         """(rgb, depth): (H, W, 3) uint8 and (H, W) float32 metres along the optical axis.
 
         Drawn by pybullet's TINY renderer, on the CPU, so no GPU is needed (docs/decisions.md#sim.renderer).
         """
         cam = self.camera
-        if self._view is None:
-            self._view = client.computeViewMatrix(self._eye, self._target, [0.0, 0.0, 1.0])
-            self._proj = client.computeProjectionMatrixFOV(self._fov, cam.width_px / cam.height_px, NEAR_M, FAR_M)
+        view, proj = self.matrices(client)
         _, _, rgba, zbuf, _ = client.getCameraImage(
             cam.width_px,
             cam.height_px,
-            viewMatrix=self._view,
-            projectionMatrix=self._proj,
+            viewMatrix=view,
+            projectionMatrix=proj,
             renderer=client.ER_TINY_RENDERER,
             flags=client.ER_NO_SEGMENTATION_MASK,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height_px, cam.width_px, 4)[:, :, :3].copy()
-        z = np.asarray(zbuf, dtype=np.float64).reshape(cam.height_px, cam.width_px)
-        depth = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * z)
-        return rgb, depth.astype(np.float32)
+        return rgb, depth_from_zbuffer(zbuf, cam.height_px, cam.width_px)
+
+
+def depth_from_zbuffer(zbuf: Any, height_px: int, width_px: int) -> np.ndarray:
+    """(H, W) float32 metres along the optical axis from pybullet's OpenGL depth buffer (values in [0, 1])."""
+    z = np.asarray(zbuf, dtype=np.float64).reshape(height_px, width_px)
+    depth = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * z)
+    return depth.astype(np.float32)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from view_core.demo_record import HumanDemoRecorder, HumanTask
 from view_core.errors import RobotNotConnectedError, ShapeError
 from view_core.interfaces import Demonstrator, Robot
 from view_core.model import Box, Camera, Demonstration, Plan, RolloutResult, Scene, TaskKind
@@ -28,7 +30,7 @@ DEFAULT_CUP_XY_M = (0.5, 0.0)
 _TASKS = ("pick", "push", "move")
 
 
-class PandaWorld(Robot, Demonstrator):
+class PandaWorld(Robot, Demonstrator, HumanDemoRecorder):
     """A Panda on a table with a red cup, in a headless pybullet client of its own (never the global one).
 
     Lifecycle: ``connect()`` builds the world once (and puts the cup at ``DEFAULT_CUP_XY_M``); ``reset(scene=)``
@@ -36,6 +38,9 @@ class PandaWorld(Robot, Demonstrator):
     (``viewil_sim.rollout`` documents exactly how); ``close()`` is safe twice. Use before ``connect()`` (or after
     ``close()``) raises RobotNotConnectedError. The simulation is deterministic: the same scene and plan give
     bit-identical results whatever ran before.
+
+    ``record_human`` renders a gloved demonstrator's hand doing a task in a world of its own, without the robot
+    (``viewil_sim.human``); it needs no ``connect()`` and leaves this world as it was.
 
     Parameters: ``viewil_sim.config.SimConfig`` (speed_mps=0.4, ik_every_steps=4, finger_force_n=40,
     guard_force_n=10, image_width_px=320, image_height_px=240, ...). Construction does no I/O.
@@ -191,3 +196,38 @@ class PandaWorld(Robot, Demonstrator):
         grasp_z = self.config.cup_rest_z_m + self.config.grasp_height_m
         script = make_script(task, cup, grasp_z_m=grasp_z, workspace=self._workspace, rng=rng)
         return record(stage, script, scene)
+
+    # human demonstrations ----------------------------------------------------------------------------------------
+    def record_human(
+        self,
+        task: HumanTask,
+        *,
+        clutter: int,
+        seed: int,
+        fps: float,
+        width_px: int,
+        height_px: int,
+        out_dir: str | Path,
+        renderer: str = "auto",
+    ) -> Path:
+        """A gloved hand doing ``task`` among ``clutter`` distractors, from this world's fixed camera pose
+        (``viewil_sim.human``): a viewil-rgbd recording plus scene.json and truth.json in ``out_dir``.
+
+        renderer: "auto" (pybullet's EGL plugin, falling back to the tiny renderer with a warning), "egl" or "tiny".
+        """
+        from viewil_sim.human import record_human
+
+        if renderer not in ("auto", "egl", "tiny"):
+            raise ShapeError(f"record_human: renderer must be auto, egl or tiny; got {renderer!r}")
+        return record_human(
+            self.config,
+            task,
+            clutter=clutter,
+            seed=seed,
+            fps=fps,
+            width_px=width_px,
+            height_px=height_px,
+            out_dir=out_dir,
+            workspace=self._workspace,
+            renderer=renderer,  # type: ignore[arg-type]  # checked above
+        )

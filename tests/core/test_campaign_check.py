@@ -127,3 +127,20 @@ def test_every_problem_is_reported_at_once():
     assert "variants.v.robot_params: robot 'fake-world'.chain" in text
     assert "base.compressor_params: compressor 'keep-every-k'.stride_samples" in text
     assert "variants.v.explorer_params: explorer 'fake'.behaviour" in text and "'explode'" in text
+
+
+def test_only_the_axes_that_set_plugin_fields_are_walked(monkeypatch):
+    from view_core.campaign.spec import CampaignSpec
+
+    values = ", ".join(str(i / 1000) for i in range(300))
+    s = spec(
+        axes=f"noise_std_m = [{values}]\nobject_noise_std_m = [{values}]\n"
+        "robot_params = [{ chain = true }, { chain = 2 }]",
+        tail="\n[limits]\ntotal_trials = 1000000\n",
+    )  # 2 x 300 x 300 x 2 cells; only robot_params changes a plugin
+    calls = []
+    original = CampaignSpec.config_dict
+    monkeypatch.setattr(CampaignSpec, "config_dict", lambda self, v, c: calls.append(1) or original(self, v, c))
+    err = problem(s)
+    assert err.key == "axes.robot_params.chain" and "got 2" in str(err)
+    assert len(calls) < 50  # a few per variant and robot_params value, not one per cell of the grid

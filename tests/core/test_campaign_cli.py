@@ -95,8 +95,11 @@ def test_run_with_the_progress_bar_and_a_trials_override(spec_path, tmp_path, ca
     assert run(spec_path, db, "--trials", "1") == 0
     err = capsys.readouterr().err
     assert "4 done" in err and "main" in err
-    assert run(spec_path, db, "--no-progress") == 0
-    assert "8 done, 0 failed, 4 already in the database" in capsys.readouterr().err
+    assert run(spec_path, db, "--no-progress") == 2  # growing the campaign is explicit
+    assert "pass --extend" in capsys.readouterr().err
+    assert run(spec_path, db, "--no-progress", "--extend") == 0
+    err = capsys.readouterr().err
+    assert "8 done, 0 failed, 4 already in the database" in err and "extended: campaign.trials 1 -> 3" in err
 
 
 def test_a_bad_spec_is_rejected_before_anything_runs(tmp_path, capsys):
@@ -187,6 +190,25 @@ def test_bad_arguments(spec_path, tmp_path, capsys):
     assert "expected a .csv or .parquet" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["campaign", "run", str(spec_path), "--workers", "0"])
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--workers", "100000", "expected at most 4096, got 100000"),
+        ("--workers", "1e3", "expected a positive integer, got '1e3'"),
+        ("--num-cpus", "true", "expected a positive integer, got 'true'"),
+        ("--trials", "5.0", "expected a positive integer, got '5.0'"),
+    ],
+)
+def test_run_arguments_are_strict_and_bounded(spec_path, tmp_path, capsys, flag, value, message):
+    with pytest.raises(SystemExit) as info:
+        main(["campaign", "run", str(spec_path), "--db", str(tmp_path / "r.db"), flag, value])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {flag}" in err and message in err and "Traceback" not in err
+    assert not (tmp_path / "r.db").exists()
 
 
 def test_progress_displays_follow_the_state(capsys):

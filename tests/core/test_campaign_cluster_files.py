@@ -28,3 +28,14 @@ def test_the_kuberay_manifest_matches_the_installed_ray():
     assert all(w["image"] == head["image"] for w in workers)
     assert all({"name": "OMP_NUM_THREADS", "value": "1"} in c["env"] for c in [head, *workers])
     assert f"rayproject/ray:{ray.__version__}-py311" in (CLUSTER / "Dockerfile").read_text()
+
+
+def test_the_kuberay_worker_group_really_autoscales():
+    spec = yaml.safe_load((CLUSTER / "kuberay-raycluster.yaml").read_text())["spec"]
+    assert spec["enableInTreeAutoscaling"] is True  # without it KubeRay never changes the replica count
+    (sim,) = spec["workerGroupSpecs"]
+    assert 1 <= sim["minReplicas"] <= sim["replicas"] <= sim["maxReplicas"]
+    assert sim["maxReplicas"] > sim["minReplicas"]
+    assert spec["headGroupSpec"]["rayStartParams"]["num-cpus"] == "0"  # trials (and so scaling) on the workers
+    readme = (CLUSTER / "README.md").read_text()
+    assert "enableInTreeAutoscaling" in readme and "request_resources" in readme

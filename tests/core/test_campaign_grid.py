@@ -1,9 +1,13 @@
+import collections
 import hashlib
+import itertools
+import tracemalloc
 
 import numpy as np
 import pytest
 
-from view_core.campaign import count_trials, expand, expand_training, parse_spec, trial_seed
+from view_core.campaign import cells, count_trials, expand, expand_training, parse_spec, trial_seed
+from view_core.campaign.grid import cell_at, iter_cells, iter_training, iter_trials
 from view_core.errors import ConfigError
 
 SPEC = """
@@ -140,3 +144,70 @@ def test_training_stage_cycles_over_cells_with_its_own_seeds():
     assert [t.cell_dict["task"] for t in train] == ["pick", "pick", "push", "push", "move"]
     main_seeds = {t.seed for t in expand(s, residual_path="/r")}
     assert not main_seeds & {t.seed for t in train}
+
+
+# counting and streaming -----------------------------------------------------------------------------------------------
+def test_iterators_give_exactly_what_expand_gives_in_the_same_order():
+    s = spec()
+    assert [(t.key, t.seed, t.config) for t in iter_trials(s, residual_path="/r")] == [
+        (t.key, t.seed, t.config) for t in expand(s, residual_path="/r")
+    ]
+    assert list(iter_training(s)) == expand_training(s)
+    assert list(iter_cells(s)) == cells(s)
+    assert [cell_at(s, i) for i in range(s.n_cells())] == cells(s)
+    with pytest.raises(IndexError):
+        cell_at(s, s.n_cells())
+
+
+def test_a_pinned_expansion_is_unchanged():
+    # keys, seeds and config digests of the whole expansion, computed before the grid streamed
+    h = hashlib.sha256()
+    s = spec(seed_by='seed_by = ["task"]')
+    for t in expand_training(s) + expand(s, residual_path="/r.model"):
+        h.update(f"{t.key}|{t.seed}|{t.config.digest()}\n".encode())
+    assert h.hexdigest()[:16] == "6a8710b27b3aeb3c"
+
+
+def _huge(trials: int, values: int, limit: int | None = None):
+    """A spec of ``trials`` per cell over two axes of ``values`` values each, built in code past parse_spec."""
+    s = parse_spec(
+        f'[campaign]\nname = "h"\ntrials = 1\n[base]\ntask = "pick"\n[axes]\n'
+        f"noise_std_m = [{', '.join(str(i / values) for i in range(values))}]\n"
+        f"object_noise_std_m = [{', '.join(str(i / values) for i in range(values))}]\n"
+        + (f"[limits]\ntotal_trials = {limit}\n" if limit else "")
+        + "[variants.v]\n"
+    ).with_trials(1)
+    return s.model_copy(update={"campaign": s.campaign.model_copy(update={"trials": trials})})
+
+
+def test_a_huge_grid_is_counted_and_refused_without_building_it():
+    s = _huge(10**9, 1000, limit=10**8)  # 10^15 trials
+    tracemalloc.start()
+    try:
+        assert count_trials(s) == {"train": 0, "main": 10**15}
+        for build in (expand, iter_trials, lambda x: list(itertools.islice(iter_trials(x), 1))):
+            with pytest.raises(ConfigError, match=r"1,000,000,000,000,000 trials, over the limit of 100,000,000"):
+                build(s)
+        grown = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert grown < 2**20  # bytes: nothing proportional to the grid was allocated
+
+
+def test_a_large_grid_streams_in_constant_memory():
+    s = _huge(1, 1000, limit=10**8)  # a million trials, within a deliberately raised limit
+    assert count_trials(s)["main"] == 10**6
+    trials = iter_trials(s)
+    assert [t.key for t in itertools.islice(trials, 2)] == [
+        "main/v/noise_std_m=0.0,object_noise_std_m=0.0/0000",
+        "main/v/noise_std_m=0.0,object_noise_std_m=0.001/0000",
+    ]
+    tracemalloc.start()
+    try:
+        last = collections.deque(itertools.islice(trials, 3000), maxlen=1).pop()  # one trial kept at a time
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert last.key == "main/v/noise_std_m=0.003,object_noise_std_m=0.001/0000"
+    # a bounded config cache (~1 KB a config) and one trial at a time; a list of the grid would take ~2 GB
+    assert peak < 8 * 2**20

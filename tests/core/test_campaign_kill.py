@@ -1,6 +1,7 @@
 """A driver really killed with SIGKILL mid-campaign, then resumed: every trial exactly once, the database intact."""
 
 import os
+import random
 import shutil
 import signal
 import sqlite3
@@ -72,7 +73,7 @@ def count(db: Path) -> int:
             return int(con.execute("SELECT COUNT(*) FROM trials").fetchone()[0])
         finally:
             con.close()
-    except sqlite3.OperationalError:  # not created yet
+    except sqlite3.DatabaseError:  # not created yet (or its first page not written yet)
         return 0
 
 
@@ -114,6 +115,23 @@ def _reap_session(sid: int) -> None:
                 pass
 
 
+def assert_whole_trials(db: Path) -> None:
+    """Every committed trial has exactly its rollouts, and no rollout lacks its trial (read in one snapshot)."""
+    con = sqlite3.connect(db, timeout=5)
+    try:
+        con.execute("BEGIN")
+        bad = con.execute(
+            "SELECT COUNT(*) FROM trials t"
+            " WHERE t.rollouts != (SELECT COUNT(*) FROM rollouts r WHERE r.trial_id = t.id)"
+        ).fetchone()[0]
+        orphans = con.execute(
+            "SELECT COUNT(*) FROM rollouts r LEFT JOIN trials t ON t.id = r.trial_id WHERE t.id IS NULL"
+        ).fetchone()[0]
+        assert (bad, orphans) == (0, 0)
+    finally:
+        con.close()
+
+
 def check_database(db: Path) -> list[tuple]:
     con = sqlite3.connect(db)
     try:
@@ -147,9 +165,13 @@ def resume_and_compare(spec_path: Path, db: Path, tmp_path: Path) -> None:
     )
     assert rows == check_database(tmp_path / "clean.db")
     con = sqlite3.connect(db)
-    runs = con.execute("SELECT finished_at FROM runs ORDER BY id").fetchall()
+    runs = con.execute("SELECT finished_at, status, reason, trials_done FROM runs ORDER BY id").fetchall()
+    lease = con.execute("SELECT COUNT(*) FROM lease").fetchone()[0]
     con.close()
-    assert runs[0][0] is None and runs[-1][0] is not None  # the killed run is visible as interrupted
+    # the killed run is visible as interrupted (found so by the next driver, which took over its lease)
+    assert runs[0][0] is None and runs[0][1] == "interrupted" and "lease was recovered" in runs[0][2]
+    assert runs[-1][0] is not None and runs[-1][1] == "finished" and lease == 0
+    assert sum(r[3] for r in runs) == TRIALS  # the counters were kept as trials were written, the killed run's too
 
 
 def test_sigkill_of_a_serial_driver_then_resume(tmp_path):
@@ -160,6 +182,67 @@ def test_sigkill_of_a_serial_driver_then_resume(tmp_path):
     assert 8 <= written < TRIALS
     assert len(check_database(db)) == written
     resume_and_compare(spec_path, db, tmp_path)
+
+
+def test_sigkill_at_random_moments_never_splits_a_trial_from_its_rollouts(tmp_path):
+    """A few kills at random moments of a serial run (trials of many rollouts, written back to back): while it runs
+    and after each kill, every trial row has exactly its rollouts. Were a trial and its rollouts written in two
+    transactions, a reader between them (or a kill there) would find a trial short of its rollouts."""
+    spec_path = tmp_path / "kill.toml"
+    # trials back to back (no sleep), many of them, so that the kills land among writes and never after the last
+    spec_path.write_text(SPEC.replace("sleep_s = 0.04", "sleep_s = 0.0").replace("trials = 16", "trials = 60"))
+    db = tmp_path / "results.db"
+    rng = random.Random(7)
+    codes = []
+    for _ in range(4):
+        before = count(db)
+        proc = subprocess.Popen(
+            driver(spec_path, db, "--backend", "serial"), env=env(), stdout=subprocess.DEVNULL, start_new_session=True
+        )
+        try:
+            end = time.monotonic() + 50
+            while count(db) <= before and proc.poll() is None:
+                assert time.monotonic() < end, "the driver did not write trials in time"
+                time.sleep(0.005)
+            kill_at = time.monotonic() + rng.uniform(0.0, 0.05)
+            while time.monotonic() < kill_at:  # meanwhile, what a reader sees is never a trial without its rollouts
+                assert_whole_trials(db)
+            os.kill(proc.pid, signal.SIGKILL)
+            codes.append(proc.wait(10))
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+        check_database(db)
+    assert codes == [-signal.SIGKILL] * 4 and count(db) < 3 * 60  # every kill landed mid-run
+
+
+def test_sigterm_stops_the_driver_and_marks_the_run_interrupted(tmp_path):
+    spec_path = tmp_path / "kill.toml"
+    spec_path.write_text(SPEC)
+    db = tmp_path / "results.db"
+    proc = subprocess.Popen(
+        driver(spec_path, db, "--backend", "serial"), env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        end = time.monotonic() + 50
+        while count(db) < 4:
+            assert proc.poll() is None and time.monotonic() < end
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    assert proc.returncode == 143, err.decode()
+    assert "stopped by SIGTERM" in err.decode() and "Traceback" not in err.decode()
+    written = len(check_database(db))
+    con = sqlite3.connect(db)
+    (run,) = con.execute("SELECT status, reason, trials_done, finished_at FROM runs").fetchall()
+    assert con.execute("SELECT COUNT(*) FROM lease").fetchone()[0] == 0
+    con.close()
+    assert run[:3] == ("interrupted", "stopped by SIGTERM", written) and run[3] is not None
 
 
 @pytest.mark.slow

@@ -1,6 +1,9 @@
 """The residual study's two stages, with a fake residual registered through an injected entry point."""
 
+import hashlib
 import json
+import shutil
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -53,13 +56,16 @@ def test_train_fit_save_then_evaluate_with_and_without(tmp_path):
     assert meta["pairs"] == 3 * meta["used"]  # four waypoints per fake trial, the start left out
     with ResultStore(db) as store:
         (art,) = store.artifacts(1)
-        path = Path(art.path)
-        assert path.parent == (tmp_path / "run" / "residual").resolve() and path.exists()
+        path = tmp_path / "run" / art.path
+        # named by its content's sha256, relative to the run folder
+        assert art.path == f"residual/sha256-{art.sha256}.model" and path.exists()
+        assert hashlib.sha256(path.read_bytes()).hexdigest() == art.sha256
         assert json.loads(path.read_text())["fake_residual"] == pytest.approx(meta["stats"]["offset"])
         main = store.trials(1, stage="main")
     with_res = [t for t in main if t.variant == "view-residual"]
     without = [t for t in main if t.variant == "view"]
-    assert all(json.loads(t.config_json)["residual_path"] == str(path) for t in with_res)
+    assert all(json.loads(t.config_json)["residual_path"] == art.path for t in with_res)
+    assert all(f"residual {path.resolve()}" in t.physics_reason for t in with_res)  # the trial read the file here
     assert all(t.residual == "fake" for t in with_res) and all(t.residual is None for t in without)
     # the fake needs half the rollouts with a residual: the study's percentage decrease is visible
     by_slot = {(t.task, t.trial_index): t.rollouts for t in without}
@@ -71,11 +77,12 @@ def test_resuming_reuses_the_saved_residual(tmp_path):
     first = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
     with ResultStore(db) as store:
         (art,) = store.artifacts(1)
-    mtime = Path(art.path).stat().st_mtime_ns
+    mtime = (tmp_path / art.path).stat().st_mtime_ns
     again = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
     assert again.skipped == first.done and again.done == 0
     assert again.residual == first.residual
-    assert Path(art.path).stat().st_mtime_ns == mtime
+    assert (tmp_path / art.path).stat().st_mtime_ns == mtime
+    assert any("reused" in n for n in again.notes)
 
 
 def test_no_solved_training_trial_is_an_error(tmp_path):
@@ -113,3 +120,104 @@ def test_training_pairs_skip_rows_the_solution_holds_at_the_start():
     np.testing.assert_array_equal(priors, np.array(wps["prior_waypoints_m"][2:], dtype=float))
     np.testing.assert_array_equal(solved, np.array(wps["solution_waypoints_m"][2:], dtype=float))
     assert counts["used"] == 1
+
+
+def _identity(db):
+    """What a trial's result is (its path on this machine, which the fake records in physics_reason, aside)."""
+    with ResultStore(db) as store:
+        return [(t.key, t.seed, t.config_hash, t.status, t.success, t.rollouts) for t in store.trials()]
+
+
+def test_a_run_folder_moved_elsewhere_resumes_with_the_same_configs(tmp_path):
+    whole = tmp_path / "whole" / "results.db"
+    run_campaign(parse_spec(SPEC), backend=backend(), db_path=whole, registry=fake_registry())
+    first = tmp_path / "here" / "results.db"
+    run_campaign(parse_spec(SPEC), backend=backend(), db_path=first, registry=fake_registry())
+    con = sqlite3.connect(first)  # as if the run had been stopped half way through the evaluation stage
+    con.execute(
+        "DELETE FROM rollouts WHERE trial_id IN (SELECT id FROM trials WHERE stage = 'main' AND trial_index > 0)"
+    )
+    con.execute("DELETE FROM trials WHERE stage = 'main' AND trial_index > 0")
+    con.commit()
+    con.close()
+    moved = tmp_path / "there" / "deeper" / "run"
+    shutil.copytree(first.parent, moved)
+    shutil.rmtree(first.parent)  # the original is gone: nothing may point at it
+    summary = run_campaign(parse_spec(SPEC), backend=backend(), db_path=moved / "results.db", registry=fake_registry())
+    assert summary.stages["main"].done == 8 and summary.stages["main"].skipped == 4
+    assert any("reused" in n for n in summary.notes)
+    with ResultStore(moved / "results.db") as store:
+        assert len(store.artifacts(1)) == 1
+    assert _identity(moved / "results.db") == _identity(whole)
+
+
+def test_retry_failed_reuses_the_model_the_evaluation_trials_used(tmp_path):
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    flaky = f'explorer_params = {{ behaviour = "flaky", marker_dir = "{markers}" }}'
+    text = SPEC.replace('train_variant = "view"', 'train_variant = "trainer"')
+    text += f'\n[variants.trainer]\nexplorer = "view"\n{flaky}\n'
+    spec = parse_spec(text)
+    spec = spec.model_copy(update={"campaign": spec.campaign.model_copy(update={"retries": 0})})
+    db = tmp_path / "results.db"
+    # the first attempt of every flaky trial fails; the few training trials whose seed repeats one already tried pass
+    with pytest.raises(CampaignError, match="none of the 6 training trials was solved"):
+        run_campaign(spec, backend=backend(), db_path=db, registry=fake_registry())
+    first = run_campaign(spec, backend=backend(), db_path=db, registry=fake_registry(), retry_failed=True)
+    with ResultStore(db) as store:
+        (art,) = store.artifacts(1)
+        used = {t.key: t.config_json for t in store.trials(1, stage="main") if t.residual}
+    assert first.stages["train"].done == 6 and used and all(art.path in c for c in used.values())
+    # the trainer's main-stage trials failed once; retrying them keeps the model every evaluation trial used
+    again = run_campaign(spec, backend=backend(), db_path=db, registry=fake_registry(), retry_failed=True)
+    assert again.stages["main"].done == first.stages["main"].failed
+    assert any("reused" in n for n in again.notes)
+    with ResultStore(db) as store:
+        assert [a.sha256 for a in store.artifacts(1)] == [art.sha256]
+        rows = store.trials(1, stage="main")
+    assert all(art.path in t.config_json for t in rows if t.residual)
+
+
+def test_a_missing_model_file_is_fitted_again_identically(tmp_path):
+    db = tmp_path / "results.db"
+    first = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
+    with ResultStore(db) as store:
+        (art,) = store.artifacts(1)
+    (tmp_path / art.path).unlink()
+    again = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
+    assert again.done == 0 and again.skipped == first.done
+    assert any("fitted again, identical" in n for n in again.notes)
+    assert (tmp_path / art.path).is_file()
+
+
+class _Payload:
+    """Unpickling this runs ``Path(marker).touch()``: what a hostile model file would do."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.marker),))
+
+
+def test_a_model_file_carrying_code_is_refused_and_nothing_runs(tmp_path):
+    pytest.importorskip("torch", reason="the mlp residual needs torch")
+    import pickle
+
+    from view_core.campaign.residual import ResidualModel, check_model_loads
+    from view_core.errors import ModelFileError
+    from view_core.registry import Registry
+
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil.model"
+    evil.write_bytes(pickle.dumps({"format": "x", "state_dict": _Payload(marker)}))
+    pickle.loads(evil.read_bytes())  # the payload is live: plain unpickling creates the marker
+    assert marker.exists()
+    marker.unlink()
+    registry = Registry()
+    with pytest.raises(ModelFileError):
+        registry.load("residuals", "mlp").load(evil)
+    model = ResidualModel(name="residual/evil.model", path=evil, sha256="0" * 64, meta={})
+    with pytest.raises(CampaignError, match="evil.model: the residual model cannot be loaded by 'mlp'"):
+        check_model_loads(model, "mlp", registry)
+    assert not marker.exists()

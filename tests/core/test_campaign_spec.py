@@ -200,3 +200,165 @@ def test_shipped_campaigns_match_the_paper_studies():
     whirl = load_spec(CAMPAIGNS / "whirl.toml")
     params = whirl.variants["whirl"]["explorer_params"]
     assert params["latent_dim"] == 4 and params["batch_size"] == 30 and whirl.base["budget"] == 100
+
+
+# strict, finite, bounded values ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("old", "new", "key", "says"),
+    [
+        ("trials = 2", 'trials = "5"', "campaign.trials", "valid integer"),
+        ("trials = 2", "trials = 1e9", "campaign.trials", "valid integer"),
+        ("trials = 2", "trials = true", "campaign.trials", "valid integer"),
+        ("trials = 2", "trials = 2000000", "campaign.trials", "less than or equal to 1000000"),
+        ("trials = 2", "trials = 2\ntimeout_s = inf", "campaign.timeout_s", "finite number"),
+        ("trials = 2", "trials = 2\ntimeout_s = nan", "campaign.timeout_s", "finite number"),
+        ("trials = 2", "trials = 2\ntimeout_s = true", "campaign.timeout_s", "valid number"),
+        ("trials = 2", "trials = 2\nretries = -1", "campaign.retries", "greater than or equal to 0"),
+        ("seed = 1", f"seed = {2**63}", "campaign.seed", "less than or equal to 9223372036854775807"),
+        ("seed = 1", "seed = -1", "campaign.seed", "greater than or equal to 0"),
+        ("seed = 1", "seed = 1.0", "campaign.seed", "valid integer"),
+        ("[0.05, 0.15]", "[true]", "axes.noise_std_m", "valid number"),
+        ("[0.05, 0.15]", "[0.05, inf]", "axes.noise_std_m", "finite number"),
+        ("[0.05, 0.15]", "[0.05, nan]", "axes.noise_std_m", "finite number"),
+        ("[0.05, 0.15]", '[0.05, "0.1"]', "axes.noise_std_m", "valid number"),
+        ('noise_model = "gaussian"', "noise_model = true", "base.noise_model", "'gaussian'"),
+        ('noise_model = "gaussian"', "budget = 10.0", "base.budget", "valid integer"),
+        ('noise_model = "gaussian"', "budget = 10000000", "base.budget", "less than or equal to 1000000"),
+        ('explorer = "view"', 'explorer = ""', "variants.view.explorer", "at least 1 character"),
+        ('explorer = "view"', "explorer = 3", "variants.view.explorer", "valid string"),
+        ('explorer = "view"', 'explorer = "view"\nlabel = 3', "variants.view.label", "expected a string"),
+        ('explorer = "view"', 'explorer = "view"\nlabel = ""', "variants.view.label", "expected a string"),
+        ('name = "t"', 'name = "t\\n"', "campaign.name", "expected a slug"),
+        ('name = "t"', f'name = "{"x" * 65}"', "campaign.name", "at most 64 characters"),
+        ('name = "t"', 'name = "../../x"', "campaign.name", "expected a slug"),
+        ('name = "t"', "name = 1", "campaign.name", "valid string"),
+        ('task = ["pick", "push"]', 'task = ["pick", 1979-05-27]', "axes.task[1]", "date or time"),
+    ],
+)
+def test_wrong_type_sign_size_or_finiteness_is_refused_naming_the_field(old, new, key, says):
+    assert old in GOOD
+    err = bad(GOOD.replace(old, new, 1))
+    assert err.key == key, str(err)
+    assert says in str(err)
+
+
+def test_dates_are_refused_inside_plugin_tables_too():
+    err = bad(GOOD.replace('explorer = "prior"', "explorer_params = { at = 2024-01-01T10:00:00 }"))
+    assert err.key == "variants.prior.explorer_params.at" and "date or time" in str(err)
+
+
+def test_deeply_nested_values_are_refused_without_a_traceback():
+    deep = "[" * 20 + "]" * 20
+    assert "nested more than 16" in str(bad(GOOD.replace("[0.05, 0.15]", deep)))
+    very_deep = "[" * 5000 + "]" * 5000
+    assert "nested too deeply" in str(bad(GOOD.replace("[0.05, 0.15]", very_deep)))
+
+
+def test_a_huge_value_is_named_in_a_short_message():
+    err = bad(GOOD.replace("trials = 2", f'trials = "{"9" * 100_000}"'))
+    assert err.key == "campaign.trials" and len(str(err)) < 300
+
+
+def test_seed_by_and_compare_need_distinct_names():
+    assert bad(GOOD.replace("trials = 2", 'trials = 2\nseed_by = ["task", "task"]')).key == "campaign.seed_by"
+    err = bad(GOOD + '\n[report]\ncompare = ["view", "view"]\n')
+    assert err.key == "report.compare" and "two different variants" in str(err)
+
+
+# limits ---------------------------------------------------------------------------------------------------------------
+def test_values_over_the_default_limits_say_how_to_raise_them():
+    err = bad(GOOD.replace("trials = 2", "trials = 5000"))
+    assert err.key == "campaign.trials" and "over the limit of 1000" in str(err)
+    assert "[limits] trials = 5000" in str(err)
+    err = bad(GOOD.replace('noise_model = "gaussian"', "budget = 5000"))
+    assert err.key == "base.budget" and "[limits] budget = 5000" in str(err)
+    err = bad(GOOD.replace("trials = 2", "trials = 2\ntimeout_s = 100000"))
+    assert err.key == "campaign.timeout_s" and "[limits] timeout_s = 100000" in str(err)
+    err = bad(GOOD.replace("trials = 2", "trials = 2\nretries = 50"))
+    assert err.key == "campaign.retries" and "[limits] retries = 50" in str(err)
+
+
+def test_a_limit_can_be_raised_deliberately_up_to_its_ceiling():
+    spec = parse_spec(
+        GOOD.replace("trials = 2", "trials = 5000\ntimeout_s = 100000").replace(
+            'noise_model = "gaussian"', "budget = 5000"
+        )
+        + "\n[limits]\ntrials = 5000\ntotal_trials = 200000\nbudget = 5000\ntimeout_s = 100000\n"
+    )
+    assert spec.campaign.trials == 5000 and spec.campaign.timeout_s == 100000.0
+    err = bad(GOOD + "\n[limits]\ntrials = 2000000\n")
+    assert err.key == "limits.trials" and "less than or equal to 1000000" in str(err)
+    err = bad(GOOD + "\n[limits]\ntotal = 5\n")
+    assert err.key == "limits.total" and "unknown key; expected one of trials, total_trials" in str(err)
+
+
+def test_a_grid_over_the_total_limit_is_refused_by_its_count_at_once():
+    axes = "\n".join(f"object_noise_std_m = [{', '.join(str(i / 1000) for i in range(1000))}]" for _ in range(1))
+    text = GOOD.replace("trials = 2", "trials = 1000").replace("noise_std_m = [0.05, 0.15]", axes)
+    text = text.replace('task = ["pick", "push"]', f"noise_std_m = [{', '.join(str(i / 1000) for i in range(1000))}]")
+    text = text.replace('noise_model = "gaussian"', 'task = "pick"')
+    err = bad(text)  # 1000 x 1000 x 1000 cells x 2 variants: counted, never built
+    assert err.key == "campaign.trials"
+    assert "2,000,000,000 trials (1000 per cell x 1,000,000 cells x 2 variants)" in str(err)
+    assert "[limits] total_trials = 2000000000" in str(err)
+
+
+def test_limits_change_neither_the_digest_nor_the_stored_form_of_a_spec():
+    plain = parse_spec(GOOD)
+    assert "limits" not in plain.to_json()
+    raised = parse_spec(GOOD + "\n[limits]\ntrials = 3000\n")
+    assert raised.digest() == plain.digest()
+    assert raised.to_json()["limits"]["trials"] == 3000
+    # the report reloads a stored spec with model_validate: the limits come back with it
+    assert type(raised).model_validate(raised.to_json()).limits.trials == 3000
+    assert type(plain).model_validate(plain.to_json()).to_json() == plain.to_json()
+
+
+def test_with_trials_is_checked_against_the_limits():
+    spec = parse_spec(GOOD)
+    for trials in (0, -1, True, 2.0, 1001):
+        with pytest.raises(ConfigError, match="trials per cell: expected an int in"):
+            spec.with_trials(trials)
+    wide = parse_spec(GOOD + "\n[limits]\ntrials = 100000\n")
+    with pytest.raises(ConfigError, match=r"800,000 trials .*\[limits\] total_trials = 800000"):
+        wide.with_trials(100_000)
+    assert wide.with_trials(1000).campaign.trials == 1000
+
+
+# spec files -----------------------------------------------------------------------------------------------------------
+def test_a_non_utf8_spec_file_is_a_config_error_naming_the_file(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(GOOD.replace('name = "t"', 'name = "caf\xe9"').encode("latin-1"))
+    with pytest.raises(ConfigError) as info:
+        load_spec(path)
+    assert str(info.value).startswith(f"{path}: not a campaign spec: not UTF-8 text (byte 0xe9 at offset ")
+    assert info.value.source == str(path)
+
+
+def test_an_unreadable_spec_is_a_config_error_naming_the_file(tmp_path):
+    with pytest.raises(ConfigError, match=f"{tmp_path}: cannot read the campaign spec: Is a directory"):
+        load_spec(tmp_path)
+    big = tmp_path / "big.toml"
+    big.write_bytes(b"#" * (16 * 2**20 + 1))
+    with pytest.raises(ConfigError, match="larger than 16 MiB"):
+        load_spec(big)
+
+
+def test_each_axis_value_is_validated_as_its_field_without_walking_the_grid(monkeypatch):
+    from view_core.campaign.spec import CampaignSpec
+
+    values = ", ".join(str(i / 1000) for i in range(300))
+    text = GOOD.replace("[0.05, 0.15]", f"[{values}]").replace(
+        'task = ["pick", "push"]', f'task = ["pick", "push"]\nobject_noise_std_m = [{values}, 11.0]'
+    )
+    calls = []
+    original = CampaignSpec.config_dict
+    monkeypatch.setattr(CampaignSpec, "config_dict", lambda self, v, c: calls.append(1) or original(self, v, c))
+    err = bad(text + "\n[limits]\ntotal_trials = 1000000\n")  # 2 x 300 x 301 cells x 2 variants x 2 trials
+    assert err.key == "axes.object_noise_std_m" and "less than or equal to 10" in str(err) and "11.0" in str(err)
+    assert len(calls) <= 2 * (1 + 1 + 299 + 300)  # per variant: the first cell and each other value once
+
+
+def test_base_may_not_set_a_grid_axis_that_always_overrides_it():
+    err = bad(GOOD.replace('noise_model = "gaussian"', 'noise_model = "gaussian"\ntask = 5'))
+    assert err.key == "base.task" and "also a grid axis" in str(err)

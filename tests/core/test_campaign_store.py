@@ -85,7 +85,7 @@ def test_run_then_resume_skips_finished_trials(tmp_path):
     db = tmp_path / "r.db"
     first = run_campaign(spec(trials=2), backend=backend(), db_path=db)
     assert (first.done, first.failed, first.skipped) == (4, 0, 0)
-    second = run_campaign(spec(trials=3), backend=backend(), db_path=db)
+    second = run_campaign(spec(trials=3), backend=backend(), db_path=db, extend=True)
     assert (second.done, second.skipped) == (2, 4)
     third = run_campaign(spec(trials=3), backend=backend(), db_path=db)
     assert (third.done, third.skipped) == (0, 6)
@@ -94,11 +94,13 @@ def test_run_then_resume_skips_finished_trials(tmp_path):
     with ResultStore(db) as store:
         runs = store.runs(1)
         assert [r.trials_done for r in runs] == [4, 2, 0] and all(r.finished_at for r in runs)
+        assert [r.status for r in runs] == ["finished"] * 3
+        assert [r.extension and r.extension["campaign.trials"] for r in runs] == [None, [2, 3], None]
 
 
 def test_resume_gives_the_same_table_as_one_run(tmp_path):
     run_campaign(spec(trials=1), backend=backend(), db_path=tmp_path / "a.db")
-    run_campaign(spec(trials=3), backend=backend(), db_path=tmp_path / "a.db")
+    run_campaign(spec(trials=3), backend=backend(), db_path=tmp_path / "a.db", extend=True)
     run_campaign(spec(trials=3), backend=backend(), db_path=tmp_path / "b.db")
     assert table(tmp_path / "a.db") == table(tmp_path / "b.db")
 
@@ -106,9 +108,9 @@ def test_resume_gives_the_same_table_as_one_run(tmp_path):
 def test_a_changed_configuration_is_refused(tmp_path):
     db = tmp_path / "r.db"
     run_campaign(spec(), backend=backend(), db_path=db)
-    with pytest.raises(ConfigError, match="different configuration or seed") as info:
-        run_campaign(spec(extra="budget = 50"), backend=backend(), db_path=db)
-    assert info.value.key.startswith("main/view/")
+    with pytest.raises(ConfigError, match="holds results of another spec .variants.view.budget: None -> 50") as info:
+        run_campaign(spec(extra="budget = 50"), backend=backend(), db_path=db, extend=True)
+    assert info.value.key == "campaign.name" and "a new name, or use another --db" in str(info.value)
     assert len(table(db)) == 6
     with ResultStore(db) as store:
         (c,) = store.campaigns()
@@ -152,14 +154,17 @@ def test_campaign_row_and_run_metadata(tmp_path):
         assert store.counts(c.id) == {"main": {"done": 6, "failed": 0}}
 
 
-def test_a_database_of_another_schema_version_is_refused_naming_the_file(tmp_path):
+@pytest.mark.parametrize(("version", "who"), [(99, "a newer viewil"), (1, "an older viewil")])
+def test_a_database_of_another_schema_version_is_refused_naming_the_file(tmp_path, version, who):
     db = tmp_path / "old.db"
     con = sqlite3.connect(db)
-    con.execute("PRAGMA user_version = 99")
+    con.execute(f"PRAGMA user_version = {version}")
     con.close()
-    with pytest.raises(ConfigError, match="schema version 99; this viewil reads version 1") as info:
+    before = db.read_bytes()
+    with pytest.raises(ConfigError, match=f"schema version {version}; this viewil reads version 2 .*{who}") as info:
         ResultStore(db)
     assert info.value.source == str(db) and info.value.key == "db"
+    assert db.read_bytes() == before
 
 
 def test_row_dataclasses_have_the_columns_of_their_tables(tmp_path):

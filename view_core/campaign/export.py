@@ -11,7 +11,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Literal
 
-from view_core.campaign.store import ResultStore
+from view_core.campaign.store import ResultReader
 from view_core.errors import ConfigError
 
 __all__ = ["export", "table_rows"]
@@ -21,7 +21,7 @@ Table = Literal["trials", "rollouts"]
 _DROP = ("waypoints_json",)
 
 
-def table_rows(store: ResultStore, table: Table, campaign: str | None = None) -> list[dict[str, Any]]:
+def table_rows(store: ResultReader, table: Table, campaign: str | None = None) -> list[dict[str, Any]]:
     """Rows of ``table`` as flat dicts, columns in the database's order (the cell's axes expanded for trials)."""
     ids = {c.id: c.name for c in store.campaigns()}
     cid = None
@@ -52,10 +52,7 @@ def export(db_path: str | Path, out: str | Path, *, table: Table = "trials", cam
         raise ConfigError(f"--out {out}: expected a .csv or .parquet file name, got suffix {out.suffix!r}", key="out")
     if table not in ("trials", "rollouts"):
         raise ConfigError(f"--table: expected trials or rollouts, got {table!r}", key="table")
-    db_path = Path(db_path)
-    if not db_path.exists():
-        raise ConfigError(f"--db {db_path}: no such results database", source=str(db_path), key="db")
-    with ResultStore(db_path) as store:
+    with ResultReader(db_path) as store:  # read-only: an export never changes the database
         rows = table_rows(store, table, campaign)
     columns: list[str] = []
     for row in rows:

@@ -11,19 +11,35 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from view_core.campaign.spec import CampaignSpec
 from view_core.config import LearnConfig
 from view_core.errors import ConfigError
 
-__all__ = ["PlannedTrial", "cells", "trial_seed", "format_value", "expand", "expand_training", "count_trials"]
+__all__ = [
+    "PlannedTrial",
+    "cells",
+    "iter_cells",
+    "cell_at",
+    "trial_seed",
+    "format_value",
+    "expand",
+    "iter_trials",
+    "expand_training",
+    "iter_training",
+    "count_trials",
+]
 
 MAIN = "main"
 TRAIN = "train"
+#: configs kept while streaming, one per (variant, cell): the same object for every trial index of that cell
+_CONFIG_CACHE = 4096
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,10 +70,29 @@ def format_value(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"))
 
 
-def cells(spec: CampaignSpec) -> list[dict[str, Any]]:
-    """Every combination of axis values, in the spec's order (one empty cell when there are no axes)."""
+def iter_cells(spec: CampaignSpec) -> Iterator[dict[str, Any]]:
+    """Every combination of axis values, in the spec's order (one empty cell when there are no axes), lazily."""
     names = list(spec.axes)
-    return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(spec.axes[n] for n in names))]
+    for combo in itertools.product(*(spec.axes[n] for n in names)):
+        yield dict(zip(names, combo, strict=True))
+
+
+def cells(spec: CampaignSpec) -> list[dict[str, Any]]:
+    """``iter_cells`` as a list."""
+    return list(iter_cells(spec))
+
+
+def cell_at(spec: CampaignSpec, number: int) -> dict[str, Any]:
+    """Cell ``number`` of ``iter_cells`` (0-based; the last axis varies fastest), without building the others."""
+    n = spec.n_cells()
+    if not 0 <= number < n:
+        raise IndexError(f"cell {number} of a grid of {n}")
+    cell: dict[str, Any] = {}
+    for name in reversed(list(spec.axes)):
+        values = spec.axes[name]
+        number, i = divmod(number, len(values))
+        cell[name] = values[i]
+    return {name: cell[name] for name in spec.axes}
 
 
 def trial_seed(campaign_seed: int, seed_key: str) -> int:
@@ -77,16 +112,24 @@ def _cell_text(cell: dict[str, Any]) -> str:
 
 
 def _planned(
-    spec: CampaignSpec, stage: str, variant: str, cell: dict[str, Any], index: int, fields: dict[str, Any]
+    spec: CampaignSpec,
+    stage: str,
+    variant: str,
+    cell: dict[str, Any],
+    index: int,
+    fields: dict[str, Any],
+    config: LearnConfig | None = None,
 ) -> PlannedTrial:
+    """The trial; ``config``, when given, is ``LearnConfig(**fields)`` already built for another index."""
     seed_cell = {k: cell[k] for k in spec.seed_axes() if k in cell}
     seed = trial_seed(spec.campaign.seed, f"{stage}|{_cell_text(seed_cell)}|{index}")
-    try:
-        config = LearnConfig(**fields)
-    except Exception as exc:  # parse_spec already built these; this guards specs assembled in code
-        raise ConfigError(
-            f"{spec.source}: variants.{variant}: {exc}", source=spec.source, key=f"variants.{variant}"
-        ) from exc
+    if config is None:
+        try:
+            config = LearnConfig(**fields)
+        except ValidationError as exc:  # parse_spec already built these; this guards specs assembled in code
+            raise ConfigError(
+                f"{spec.source}: variants.{variant}: {exc}", source=spec.source, key=f"variants.{variant}"
+            ) from exc
     return PlannedTrial(
         key=f"{stage}/{variant}/{_cell_text(cell)}/{index:04d}",
         stage=stage,
@@ -98,44 +141,89 @@ def _planned(
     )
 
 
+def _check_size(spec: CampaignSpec) -> None:
+    """Refuse a grid past ``[limits] total_trials`` by its count, before building any of it (specs made in code)."""
+    counts = count_trials(spec)
+    total = sum(counts.values())
+    if total > spec.limits.total_trials:
+        raise ConfigError(
+            f"{spec.source}: campaign.trials: the campaign has {total:,} trials, over the limit of "
+            f"{spec.limits.total_trials:,}; raise it deliberately with [limits] total_trials = N",
+            source=spec.source,
+            key="campaign.trials",
+        )
+
+
+def _residual_fields(spec: CampaignSpec, residual_path: str | None) -> dict[str, Any] | None:
+    """What a ``use_residual`` variant's config gets; ConfigError when it needs a model and none was given."""
+    users = [v for v in spec.variants if spec.uses_residual(v)]
+    if not users:
+        return None
+    if residual_path is None or spec.residual is None:
+        raise ConfigError(
+            f"{spec.source}: variants.{users[0]}: uses the trained residual but none was given "
+            "(run the training stage first)",
+            source=spec.source,
+            key=f"variants.{users[0]}.use_residual",
+        )
+    return {"residual": spec.residual.plugin, "residual_path": residual_path}
+
+
+def iter_trials(spec: CampaignSpec, *, residual_path: str | None = None) -> Iterator[PlannedTrial]:
+    """The evaluation trials, one at a time, in ``expand``'s order: memory does not grow with the grid.
+
+    Checked when called, before any trial is built: the count is within ``[limits] total_trials``, and variants
+    with ``use_residual`` have ``residual_path`` (the model the training stage saved).
+    """
+    _check_size(spec)
+    return _stream(spec, _residual_fields(spec, residual_path))
+
+
+def _stream(spec: CampaignSpec, residual: dict[str, Any] | None) -> Iterator[PlannedTrial]:
+    configs: dict[tuple[str, int], LearnConfig] = {}  # one config per (variant, cell), up to _CONFIG_CACHE of them
+    for index in range(spec.campaign.trials):
+        for number, cell in enumerate(iter_cells(spec)):
+            for variant in spec.variants:
+                fields = spec.config_dict(variant, cell)
+                if spec.uses_residual(variant) and residual is not None:
+                    fields.update(residual)
+                trial = _planned(spec, MAIN, variant, cell, index, fields, configs.get((variant, number)))
+                if len(configs) < _CONFIG_CACHE:
+                    configs.setdefault((variant, number), trial.config)
+                yield trial
+
+
 def expand(spec: CampaignSpec, *, residual_path: str | None = None) -> list[PlannedTrial]:
     """The evaluation trials, index-major (every cell gets its first trials before any gets its last).
 
-    Variants with ``use_residual`` need ``residual_path``: the model the training stage saved.
+    Variants with ``use_residual`` need ``residual_path``: the model the training stage saved. A list of
+    ``iter_trials``; a grid past ``[limits] total_trials`` is refused by its count before any trial is built.
     """
-    out = []
-    grid = cells(spec)
-    for index in range(spec.campaign.trials):
-        for cell in grid:
-            for variant in spec.variants:
-                fields = spec.config_dict(variant, cell)
-                if spec.uses_residual(variant):
-                    if residual_path is None or spec.residual is None:
-                        raise ConfigError(
-                            f"{spec.source}: variants.{variant}: uses the trained residual but none was given "
-                            "(run the training stage first)",
-                            source=spec.source,
-                            key=f"variants.{variant}.use_residual",
-                        )
-                    fields.update(residual=spec.residual.plugin, residual_path=residual_path)
-                out.append(_planned(spec, MAIN, variant, cell, index, fields))
-    return out
+    return list(iter_trials(spec, residual_path=residual_path))
+
+
+def iter_training(spec: CampaignSpec) -> Iterator[PlannedTrial]:
+    """The residual study's training trials, one at a time: ``train_trials`` in total, cycling over the cells."""
+    _check_size(spec)
+    return _stream_training(spec)
+
+
+def _stream_training(spec: CampaignSpec) -> Iterator[PlannedTrial]:
+    if spec.residual is None:
+        return
+    n = spec.n_cells()
+    variant = spec.residual.train_variant
+    for index in range(spec.residual.train_trials):
+        cell = cell_at(spec, index % n)
+        yield _planned(spec, TRAIN, variant, cell, index, spec.config_dict(variant, cell))
 
 
 def expand_training(spec: CampaignSpec) -> list[PlannedTrial]:
     """The residual study's training trials: ``train_trials`` in total, cycling over the grid's cells."""
-    if spec.residual is None:
-        return []
-    grid = cells(spec)
-    variant = spec.residual.train_variant
-    out = []
-    for index in range(spec.residual.train_trials):
-        cell = grid[index % len(grid)]
-        out.append(_planned(spec, TRAIN, variant, cell, index, spec.config_dict(variant, cell)))
-    return out
+    return list(iter_training(spec))
 
 
 def count_trials(spec: CampaignSpec) -> dict[str, int]:
-    """How many trials each stage has, without building configs."""
-    main = spec.campaign.trials * len(cells(spec)) * len(spec.variants)
+    """How many trials each stage has, counted from the spec's sizes: nothing is built, whatever the grid's size."""
+    main = spec.campaign.trials * spec.n_cells() * len(spec.variants)
     return {TRAIN: spec.residual.train_trials if spec.residual else 0, MAIN: main}

@@ -6,31 +6,38 @@ previously solved tasks. Here: every training trial that succeeded, its compress
 solution holds at the start (an approach point the explorer skipped and never searched). A trial whose
 solution has a different number of rows than its prior (a multi-object split) is left out and counted.
 
-The model file's name carries a digest of the training set, so a changed training set gives a new file and new
-evaluation configs (a resumed campaign then refuses to mix results from two residuals) while an unchanged one reuses
-the saved model.
+The model is an artifact named by its content: ``residual/sha256-<hex>.model`` under the run folder, recorded in the
+``artifacts`` table by that sha256 and never replaced. Evaluation configs name it by that relative path (never an
+absolute one), so a run folder moved or copied to another machine resumes with the same configs. Once a campaign has
+a model it is reused, as long as its file is intact: a resumed, retried (``--retry-failed``) or extended campaign
+evaluates every trial with the same model. A model file that is missing or altered is fitted again; when the new
+one differs from a model stored evaluation trials used, the campaign is refused (restore the file, or start anew).
+Before the first evaluation trial the driver loads the model once through its plugin (``check_model_loads``).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from view_core.campaign.grid import TRAIN, trial_seed
-from view_core.campaign.rows import TrialRow
+from view_core.campaign.grid import MAIN, TRAIN, trial_seed
+from view_core.campaign.rows import ArtifactRow, TrialRow
 from view_core.campaign.spec import CampaignSpec
 from view_core.campaign.store import ResultStore
 from view_core.interfaces import Residual
 from view_core.registry import Registry
 
-__all__ = ["training_pairs", "fit_residual", "ARTIFACT_NAME"]
+__all__ = ["training_pairs", "fit_residual", "check_model_loads", "model_name", "ResidualModel", "ARTIFACT_NAME"]
 
 ARTIFACT_NAME = "residual"
+MODEL_DIR = "residual"
 
 
 def training_pairs(rows: Sequence[TrialRow]) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
@@ -77,14 +84,46 @@ def _file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+@dataclass(frozen=True, kw_only=True)
+class ResidualModel:
+    """The campaign's trained residual: ``name`` (its path relative to the run folder, what configs hold), ``path``
+    (the file here), ``sha256``, its training metadata and a note for the user (reused, refitted), if any.
+    """
+
+    name: str
+    path: Path
+    sha256: str
+    meta: dict[str, Any]
+    note: str | None = None
+
+
+def model_name(sha256: str) -> str:
+    """The run-folder-relative file name of a model with this content digest."""
+    return f"{MODEL_DIR}/sha256-{sha256}.model"
+
+
+def _intact(run_dir: Path, known: ArtifactRow) -> Path | None:
+    path = run_dir / known.path
+    return path if path.is_file() and _file_sha256(path) == known.sha256 else None
+
+
 def fit_residual(
     spec: CampaignSpec, store: ResultStore, campaign_id: int, run_dir: Path, registry: Registry
-) -> tuple[Path, dict[str, Any]]:
-    """Fit (or reuse) the campaign's residual; returns the saved model's path and its training metadata."""
+) -> ResidualModel:
+    """The campaign's residual: the stored model when its file is intact, else fitted, saved and recorded."""
     from view_core.campaign.runner import CampaignError
 
     if spec.residual is None:
         raise CampaignError(f"{spec.source}: the campaign has no [residual] table")
+    known = store.artifact(campaign_id, ARTIFACT_NAME)
+    if known is not None:
+        path = _intact(run_dir, known)
+        if path is not None:
+            reused = (
+                f"residual model {known.sha256[:12]} reused (fitted on {known.meta.get('used', '?')} solved training "
+                "trials; trials stored since are not in it)"
+            )
+            return ResidualModel(name=known.path, path=path, sha256=known.sha256, meta=known.meta, note=reused)
     rows = store.trials(campaign_id, stage=TRAIN)
     priors, solved, counts = training_pairs(rows)
     if priors.shape[0] == 0:
@@ -93,26 +132,51 @@ def fit_residual(
             f"({counts['mismatched_rows']} had a solution whose rows differ from the prior): nothing to train on"
         )
     used = sorted(r.key for r in rows if r.status == "done" and r.success)
-    digest = hashlib.sha256(
-        json.dumps([spec.residual.model_dump(mode="json"), used, priors.tolist(), solved.tolist()]).encode()
-    ).hexdigest()[:12]
-    path = (run_dir / "residual" / f"{spec.residual.plugin}-{digest}.model").resolve()
-    known = store.artifact(campaign_id, ARTIFACT_NAME)
-    if known and known.path == str(path) and path.exists() and _file_sha256(path) == known.sha256:
-        return path, known.meta
     seed = trial_seed(spec.campaign.seed, f"residual|{spec.residual.seed}")
     model: Residual = registry.create("residuals", spec.residual.plugin, seed=seed, **spec.residual.params)
     stats = model.fit(priors, solved)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(path)
+    folder = run_dir / MODEL_DIR
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".fit-{os.getpid()}.tmp"
+    model.save(tmp)
+    sha = _file_sha256(tmp)
+    name = model_name(sha)
+    os.replace(tmp, run_dir / name)
     meta = {
         "plugin": spec.residual.plugin,
         "params": spec.residual.params,
         "seed": seed,
         "pairs": int(priors.shape[0]),
         **counts,
+        "trained_on": hashlib.sha256(json.dumps(used).encode()).hexdigest()[:16],
         "prior_error_m": float(np.mean(np.linalg.norm(solved - priors, axis=1))),
         "stats": _jsonable(stats),
     }
-    store.put_artifact(campaign_id, ARTIFACT_NAME, str(path), _file_sha256(path), meta)
-    return path, meta
+    note: str | None = None
+    if known is not None and known.sha256 != sha:
+        users = [t.key for t in store.trials(campaign_id, stage=MAIN) if known.sha256 in t.config_json]
+        if users:
+            raise CampaignError(
+                f"{run_dir / known.path}: the residual model (sha256 {known.sha256[:12]}) that {len(users)} stored "
+                "evaluation trials used is missing or altered, and fitting again gives another model; restore the "
+                "file from the original run folder, or start a new campaign (another [campaign] name or --db)"
+            )
+        note = f"residual model {known.sha256[:12]} was missing or altered and unused: fitted {sha[:12]} in its place"
+    elif known is not None:
+        note = f"residual model {sha[:12]} was missing or altered: fitted again, identical"
+    store.put_artifact(campaign_id, ARTIFACT_NAME, name, sha, meta)
+    stored = store.artifact(campaign_id, ARTIFACT_NAME)
+    return ResidualModel(name=name, path=run_dir / name, sha256=sha, meta=stored.meta if stored else meta, note=note)
+
+
+def check_model_loads(model: ResidualModel, plugin: str, registry: Registry) -> None:
+    """Load the model once through its plugin (whose ``load`` must not unpickle code), before any trial uses it."""
+    from view_core.campaign.runner import CampaignError
+
+    try:
+        registry.load("residuals", plugin).load(model.path)
+    except Exception as exc:
+        raise CampaignError(
+            f"{model.path}: the residual model cannot be loaded by {plugin!r}: {type(exc).__name__}: "
+            f"{(str(exc).splitlines() or [''])[0]}"
+        ) from exc

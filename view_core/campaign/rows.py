@@ -21,6 +21,8 @@ __all__ = [
     "ExistingTrial",
     "CampaignRow",
     "RunRow",
+    "RunStatus",
+    "LeaseRow",
     "TrialRow",
     "RolloutRow",
     "ArtifactRow",
@@ -29,6 +31,7 @@ __all__ = [
 ]
 
 TrialStatus = Literal["done", "failed"]
+RunStatus = Literal["running", "finished", "interrupted", "failed"]
 R = TypeVar("R")
 
 
@@ -93,7 +96,13 @@ class CampaignRow:
 
 @dataclass(frozen=True, kw_only=True)
 class RunRow:
-    """A row of ``runs``: one ``campaign run`` invocation (``finished_at`` None: still running or interrupted)."""
+    """A row of ``runs``: one ``campaign run`` invocation.
+
+    status: running (or killed before anyone noticed), finished, interrupted (SIGINT / SIGTERM, or found dead when
+    the next driver took over its lease) or failed; reason: why it stopped; trials_done / trials_failed: kept as
+    trials are written; spec_digest: the stored spec it ran; extension_json: what it added to the stored spec
+    (trials per cell, axis values, variants), None for a plain run.
+    """
 
     id: int
     campaign_id: int
@@ -106,11 +115,36 @@ class RunRow:
     trials_failed: int
     wall_s: float | None
     meta_json: str
+    status: RunStatus
+    reason: str | None
+    spec_digest: str
+    extension_json: str | None
 
     @property
     def meta(self) -> dict[str, Any]:
         """Versions, machine, command line, backend settings (``view_core.campaign.meta.run_metadata``)."""
         return dict(json.loads(self.meta_json))
+
+    @property
+    def extension(self) -> dict[str, Any] | None:
+        """What this run added to the campaign's spec (``view_core.campaign.driver``), None for a plain run."""
+        return None if self.extension_json is None else dict(json.loads(self.extension_json))
+
+
+@dataclass(frozen=True, kw_only=True)
+class LeaseRow:
+    """The ``lease`` row: the driver allowed to write (its pid and host, when it took the lease, its last
+    heartbeat; ``run_id`` once its run row exists).
+    """
+
+    id: int
+    token: str
+    campaign: str
+    run_id: int | None
+    pid: int
+    host: str
+    acquired_at: float
+    heartbeat_at: float
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -204,7 +238,9 @@ class RolloutRow:
 
 @dataclass(frozen=True, kw_only=True)
 class ArtifactRow:
-    """A row of ``artifacts``: a file a stage produced (the trained residual), its sha256 and metadata."""
+    """A row of ``artifacts``: a file a stage produced (a trained residual), its sha256 (the row's identity: an
+    artifact is never replaced) and metadata; ``path`` is relative to the run folder (the database's folder).
+    """
 
     campaign_id: int
     name: str

@@ -49,8 +49,8 @@ def write_report(db_path: str | Path, out_dir: str | Path, *, campaign: str | No
     from view_core.report.figures import draw_figures
 
     out = Path(out_dir)
+    datas = load_campaigns(db_path, campaign=campaign)  # first: a database that cannot be read creates nothing
     out.mkdir(parents=True, exist_ok=True)
-    datas = load_campaigns(db_path, campaign=campaign)
     figures = {d.name: draw_figures(d, out) for d in datas}
     blocks = build_blocks(datas, figures, db_path=Path(db_path), out=out)
     md, page = out / "report.md", out / "report.html"

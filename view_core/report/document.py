@@ -111,6 +111,15 @@ def _errors(data: CampaignData, limit: int = 10) -> list[Block]:
     return [Block("h3", f"Errored trials{more}"), Block("table", headers=["trial", "attempts", "error"], rows=body)]
 
 
+def _run_note(status: str, reason: str | None, extension: dict[str, object] | None) -> str:
+    from view_core.campaign.driver import describe_extension
+
+    parts = [status if not reason else f"{status}: {reason}"]
+    if extension:
+        parts.append(f"extension: {describe_extension(dict(extension))}")
+    return "; ".join(parts)
+
+
 def _runs_table(data: CampaignData) -> Block:
     body = []
     for r in data.runs:
@@ -122,13 +131,16 @@ def _runs_table(data: CampaignData) -> Block:
                 str(r.workers or "-"),
                 meta.get("machine", {}).get("host", "?"),
                 _when(r.started_at),
-                _num(r.wall_s, ".1f") if r.wall_s is not None else "interrupted",
+                _num(r.wall_s, ".1f") if r.wall_s is not None else "-",
                 str(r.trials_done),
                 str(r.trials_failed),
+                _run_note(r.status, r.reason, r.extension),
             ]
         )
     return Block(
-        "table", headers=["run", "backend", "workers", "host", "started", "wall s", "done", "failed"], rows=body
+        "table",
+        headers=["run", "backend", "workers", "host", "started", "wall s", "done", "failed", "status"],
+        rows=body,
     )
 
 
@@ -170,7 +182,14 @@ def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Pa
     for art in data.artifacts:
         meta = art.meta
         stats = {k: v for k, v in meta.items() if k not in ("stats",)}
-        blocks.append(Block("p", f"Artifact `{art.name}`: `{art.path}` (sha256 {art.sha256[:12]}…)"))
+        users = sum(1 for t in data.trials if t.stage != TRAIN and art.sha256 in t.config_json)
+        blocks.append(
+            Block(
+                "p",
+                f"Artifact `{art.name}` sha256 `{art.sha256}`: `{art.path}` in the run folder, used by {users} "
+                "evaluation trials",
+            )
+        )
         blocks.append(
             Block("code", json.dumps({**stats, "fit": meta.get("stats")}, indent=2, sort_keys=True), lang="json")
         )

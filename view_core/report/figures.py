@@ -25,6 +25,7 @@ from matplotlib.figure import Figure
 
 from view_core.campaign.grid import format_value
 from view_core.campaign.rows import RolloutRow
+from view_core.errors import ConfigError
 from view_core.report.data import CampaignData
 from view_core.report.stats import CellSummary, learning_curve, percent_change
 
@@ -74,6 +75,10 @@ def _ordered(values: list[str]) -> list[str]:
 
 def _save(fig: Figure, out: Path, stem: str) -> list[Path]:
     paths = [out / f"{stem}.png", out / f"{stem}.pdf"]
+    root = out.resolve()
+    for path in paths:  # names come from the database: never write outside the output folder
+        if "/" in stem or "\\" in stem or path.resolve().parent != root:
+            raise ConfigError(f"report figure {stem!r} would be written outside {out}", source=str(out), key="out")
     fig.savefig(paths[0], dpi=200)
     fig.savefig(paths[1])
     return paths

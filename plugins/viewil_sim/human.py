@@ -1,0 +1,476 @@
+"""Simulated human demonstrations: a gloved hand doing pick, push, move (or two moves) on camera, with clutter.
+
+``record_human`` builds a world of its own (its own pybullet client; the robot is not loaded, so it cannot appear
+in any frame), with the table, the manipulated object(s), ``clutter`` distractors (``viewil_sim.clutter``) and the
+demonstrator's hand (``viewil_sim.hand``), and writes into ``out_dir``:
+
+- the video, a ``viewil-rgbd`` recording (``view_core.recording``): colour, depth (the renderer's depth buffer in
+  metres along the optical axis), the camera's intrinsics and its pose in the robot base frame;
+- ``scene.json``: what a person sets up before the robot tries: the objects, their shapes and start poses (only a
+  simulated robot's reset may read it: ``scene_from_json``);
+- ``truth.json``, for evaluation only (the pipeline never reads it): ``tag`` (the manipulated object's palette
+  label; for ``sequence`` the first one, ``tags`` lists both), ``times_s`` (N,), ``wrist_m`` (N, 3) the palm's
+  centre, base frame, ``contact`` (N,) whether the hand holds an object, ``objects`` (name, label and (N, 3) centre
+  positions of every object), ``subtasks`` (tag, grasp and release frames), ``waypoints_m`` (the wrist's script
+  corners) and ``hand_offset_m`` (the wrist minus the robot's equivalent grasp point at a grasp).
+
+The motion follows the scripted robot demonstrations' task semantics (``viewil_sim.demos.make_script``: grasp, lift
+15 cm / slide 10-20 cm over the table / carry 15-30 cm via an apex and set down), with the wrist at
+``HAND_OFFSET_M`` from the robot's grasp point: a side grasp from behind the cup, palm towards the camera, fingers
+and thumb round its sides, their tips partly hiding its front (``viewil_sim.hand``). Human-like timing: the hand
+rests ``PRE_ROLL_S`` at the start, each straight segment follows a minimum-jerk profile (zero speed at its ends)
+at a mean speed drawn per recording from ``MEAN_SPEED_MPS``, the fingers close over ``CLOSE_S`` at the grasp and
+open over ``OPEN_S`` at a release, after which the hand rises ``RETREAT_M``; the video ends ``POST_ROLL_S`` later.
+
+Holding: the hand has no collision shapes. At the end of the fingers' closing the object is attached to the hand
+at the offset it has then, and from that step until the fingers start to open it is carried kinematically: after
+every physics step its pose is set to the wrist's plus that offset and its velocity to the wrist's (a fixed
+constraint, tried first, lagged ~1 cm behind a lift). It moves exactly with the hand from grasp to release, and its
+physics takes over again at the release (it settles on the table). ``contact`` is true exactly while it is held.
+
+Rendering: ``viewil_sim.renderer`` (EGL where it loads, else the tiny renderer with a warning). Frames are
+encoded and written by one background thread while the next frame renders.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from view_core.errors import ConfigError, RecordingError, ShapeError
+from view_core.model import Box, Scene, TaskKind
+from view_core.recording import RecordingWriter
+from viewil_sim.camera import CameraRig
+from viewil_sim.clutter import COLOURS, ObjectSpec, load, path_distance, place_distractors
+from viewil_sim.config import TIME_STEP_S, SimConfig
+from viewil_sim.cup import TAG, CupSpec
+from viewil_sim.demos import CUP_REGION, make_script
+from viewil_sim.hand import GloveHand
+from viewil_sim.renderer import FrameGrabber, RendererChoice
+from viewil_sim.stage import TABLE_HEIGHT_M
+
+__all__ = [
+    "HUMAN_TASKS",
+    "HAND_OFFSET_M",
+    "HumanDemo",
+    "HumanWorld",
+    "Timeline",
+    "plan_demo",
+    "record_human",
+    "scene_from_json",
+    "SCENE_FILE",
+    "TRUTH_FILE",
+]
+
+HUMAN_TASKS = ("pick", "push", "move", "sequence")
+SCENE_FILE = "scene.json"
+TRUTH_FILE = "truth.json"
+#: wrist (palm centre) minus the robot's grasp point (the cup's centre + grasp_height_m) at a grasp, metres: the palm
+#: 2 mm behind the 5 cm cup, its centre 2.5 cm above the cup's, the closed fingers along its +y side, the thumb along
+#: its -y side, their tips at its front edges
+HAND_OFFSET_M = (-0.039, -0.0165, 0.005)
+MEAN_SPEED_MPS = (0.22, 0.30)
+MIN_SEGMENT_S = 0.5
+PRE_ROLL_S = 0.5
+CLOSE_S = 0.35
+OPEN_S = 0.3
+RETREAT_M = 0.10
+POST_ROLL_S = 0.4
+#: a second target (``sequence``) stands this far from the first's path, and the first's goal this far from its path
+SEQUENCE_CLEARANCE_M = 0.10
+#: the second target of ``sequence`` (a cup-sized cylinder in the palette's blue)
+SECOND_TARGET = "blue"
+MAX_CLUTTER = 12
+
+
+@dataclass
+class Timeline:
+    """The hand's motion: piecewise segments of wrist position (minimum-jerk) and finger curl (linear) in time.
+
+    Each segment runs from its start time to the next one's; events are (time, "attach" | "detach", object name).
+    """
+
+    times: list[float] = field(default_factory=lambda: [0.0])
+    wrists: list[np.ndarray] = field(default_factory=list)
+    curls: list[float] = field(default_factory=list)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    corners: list[np.ndarray] = field(default_factory=list)
+
+    def start(self, wrist_m: np.ndarray) -> None:
+        self.wrists, self.curls, self.corners = [np.asarray(wrist_m, dtype=np.float64)], [0.0], [np.asarray(wrist_m)]
+
+    @property
+    def end_s(self) -> float:
+        return self.times[-1]
+
+    def move(self, to_m: np.ndarray, speed_mps: float) -> None:
+        """A straight minimum-jerk segment to ``to_m`` at mean ``speed_mps`` (at least ``MIN_SEGMENT_S``)."""
+        to = np.asarray(to_m, dtype=np.float64)
+        d = float(np.linalg.norm(to - self.wrists[-1]))
+        self._append(max(d / speed_mps, MIN_SEGMENT_S), to, self.curls[-1])
+        self.corners.append(to)
+
+    def hold(self, duration_s: float, curl: float | None = None) -> None:
+        """Stay put for ``duration_s``, the fingers going to ``curl`` (unchanged when None)."""
+        self._append(duration_s, self.wrists[-1], self.curls[-1] if curl is None else curl)
+
+    def event(self, kind: str, name: str) -> None:
+        self.events.append((self.end_s, kind, name))
+
+    def _append(self, duration_s: float, wrist: np.ndarray, curl: float) -> None:
+        self.times.append(self.end_s + float(duration_s))
+        self.wrists.append(wrist)
+        self.curls.append(float(curl))
+
+    def at(self, t_s: float) -> tuple[np.ndarray, float]:
+        """(wrist (3,), curl) at time ``t_s``."""
+        times = self.times
+        if t_s >= times[-1]:
+            return self.wrists[-1], self.curls[-1]
+        k = max(int(np.searchsorted(times, t_s, side="right")) - 1, 0)
+        s = (t_s - times[k]) / (times[k + 1] - times[k])
+        jerk = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+        wrist = self.wrists[k] + jerk * (self.wrists[k + 1] - self.wrists[k])
+        curl = self.curls[k] + s * (self.curls[k + 1] - self.curls[k])
+        return wrist, curl
+
+
+@dataclass(frozen=True, kw_only=True)
+class HumanDemo:
+    """A planned demonstration: the objects, the manipulated ones' names in order, their goals and the motion."""
+
+    task: str
+    objects: list[ObjectSpec]
+    targets: list[str]
+    goals_m: list[np.ndarray]
+    timeline: Timeline
+
+
+def _target(name: str, xy: np.ndarray, cfg: SimConfig) -> ObjectSpec:
+    return ObjectSpec(
+        name=name,
+        label=name,
+        shape="cylinder",
+        size_m=(cfg.cup_radius_m, cfg.cup_height_m),
+        rgba=COLOURS[name],
+        position_m=(float(xy[0]), float(xy[1]), cfg.cup_rest_z_m),
+        role="target",
+    )
+
+
+def _sub_task(
+    tl: Timeline, kind: str, obj: ObjectSpec, way: np.ndarray, gripper: np.ndarray, speed: float, *, first: bool
+) -> None:
+    """Append one sub-task's motion: (to the start,) grasp, carry, (release and retreat)."""
+    offset = np.asarray(HAND_OFFSET_M)
+    wrist = way + offset
+    if first:
+        tl.start(wrist[0])
+        tl.hold(PRE_ROLL_S)
+    else:
+        tl.move(wrist[0], speed)
+    tl.move(wrist[1], speed)
+    tl.hold(CLOSE_S, curl=1.0)
+    tl.event("attach", obj.name)
+    for k in range(2, len(wrist)):
+        tl.move(wrist[k], speed)
+    if gripper[-1] < 0.5:
+        tl.event("detach", obj.name)
+        tl.hold(OPEN_S, curl=0.0)
+        tl.move(wrist[-1] + np.array([0.0, 0.0, RETREAT_M]), speed)
+
+
+def plan_demo(task: str, cfg: SimConfig, *, clutter: int, workspace: Box, camera: Any, seed: int) -> HumanDemo:
+    """The objects and the hand's motion for ``task``, all drawn from ``seed`` (same seed, same plan)."""
+    if task not in HUMAN_TASKS:
+        raise ShapeError(f"demo record: task must be one of {', '.join(HUMAN_TASKS)}; got {task!r}")
+    if not 0 <= clutter <= MAX_CLUTTER:
+        raise ShapeError(f"demo record: clutter must be 0-{MAX_CLUTTER} distractors, got {clutter!r}")
+    motion_seed, clutter_seed = np.random.SeedSequence(seed).spawn(2)
+    rng = np.random.default_rng(motion_seed)
+    grasp_z = cfg.cup_rest_z_m + cfg.grasp_height_m
+    x0, x1, y0, y1 = CUP_REGION
+    speed = float(rng.uniform(*MEAN_SPEED_MPS))
+    cup_xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+    kind: TaskKind = "move" if task == "sequence" else task  # type: ignore[assignment]  # checked above
+    cup = _target(TAG, cup_xy, cfg)
+    script = make_script(kind, np.array([*cup_xy, cfg.cup_rest_z_m]), grasp_z_m=grasp_z, workspace=workspace, rng=rng)
+    targets, scripts = [cup], [script]
+    if task == "sequence":
+        a_path = np.array([script.waypoints_m[1, :2], script.waypoints_m[-1, :2]])
+        for _ in range(2000):
+            b_xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+            if path_distance(b_xy, a_path)[0] < SEQUENCE_CLEARANCE_M:
+                continue
+            b_script = make_script(
+                "move", np.array([*b_xy, cfg.cup_rest_z_m]), grasp_z_m=grasp_z, workspace=workspace, rng=rng
+            )
+            b_path = np.array([b_script.waypoints_m[1, :2], b_script.waypoints_m[-1, :2]])
+            if path_distance(a_path[-1], b_path)[0] >= SEQUENCE_CLEARANCE_M:
+                targets.append(_target(SECOND_TARGET, b_xy, cfg))
+                scripts.append(b_script)
+                break
+        else:  # pragma: no cover - the region is large enough that this never happens in practice
+            raise ShapeError("demo record sequence: found no place for the second object")
+    tl = Timeline()
+    goals = []
+    for k, (obj, s) in enumerate(zip(targets, scripts, strict=True)):
+        _sub_task(tl, s.task, obj, s.waypoints_m, s.gripper, speed, first=k == 0)
+        goals.append(s.waypoints_m[-1] - np.array([0.0, 0.0, cfg.grasp_height_m]))
+    tl.hold(POST_ROLL_S)
+    # each target's centre along its path over the table (start, goal), for the distractors to keep clear of
+    paths = []
+    for obj, goal in zip(targets, goals, strict=True):
+        paths.append(np.linspace(np.asarray(obj.position_m), goal, 8))
+    distractors = place_distractors(
+        clutter,
+        targets=targets,
+        paths_m=paths,
+        camera=camera,
+        rng=np.random.default_rng(clutter_seed),
+        exclude_labels=(SECOND_TARGET,) if task == "sequence" else (),
+    )
+    return HumanDemo(
+        task=task, objects=[*targets, *distractors], targets=[t.name for t in targets], goals_m=goals, timeline=tl
+    )
+
+
+class _Writer:
+    """A RecordingWriter fed by one background thread (order kept; at most ``depth`` frames pending)."""
+
+    def __init__(self, writer: RecordingWriter, depth: int = 6) -> None:
+        self.writer = writer
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viewil-demo-writer")
+        self.pending: deque[Future[None]] = deque()
+        self.depth = depth
+
+    def put(self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray) -> None:
+        while len(self.pending) >= self.depth:
+            self.pending.popleft().result()
+        self.pending.append(self.pool.submit(self.writer.write, time_s, rgb, depth_m))
+
+    def close(self, *, ok: bool) -> None:
+        try:
+            while self.pending:
+                self.pending.popleft().result()
+            if ok:
+                self.writer.close()
+        finally:
+            self.pool.shutdown(wait=True)
+
+
+def _check_fps(fps: float) -> int:
+    steps = 1.0 / TIME_STEP_S / fps if fps > 0 else math.inf
+    if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and 10 <= fps <= 60):
+        raise ConfigError(
+            f"demo record: fps must divide the 240 Hz physics rate and lie in 10-60 (e.g. 20, 24, 30); got {fps!r}",
+            key="fps",
+        )
+    return round(steps)
+
+
+def _json(path: Path, data: dict[str, Any]) -> None:
+    path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def record_human(
+    cfg: SimConfig,
+    task: str,
+    *,
+    clutter: int,
+    seed: int,
+    fps: float,
+    width_px: int,
+    height_px: int,
+    out_dir: str | Path,
+    workspace: Box,
+    renderer: RendererChoice = "auto",
+    robot: str = "pybullet-panda",
+) -> Path:
+    """Record a human demonstration of ``task`` into ``out_dir`` (module docstring); returns ``out_dir``."""
+    per = _check_fps(fps)
+    if width_px < 16 or height_px < 12:
+        raise ConfigError(f"demo record: the image must be at least 16 x 12 pixels, got {width_px} x {height_px}")
+    out = Path(out_dir)
+    rig = CameraRig(
+        width_px=int(width_px),
+        height_px=int(height_px),
+        fov_deg=cfg.camera_fov_deg,
+        eye_m=cfg.camera_eye_m,
+        target_m=cfg.camera_target_m,
+    )
+    demo = plan_demo(task, cfg, clutter=clutter, workspace=workspace, camera=rig.camera, seed=seed)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise RecordingError("already exists and is not an empty folder; choose a new one", path=out)
+    world = HumanWorld(cfg, rig, demo, renderer)
+    try:
+        provenance = {
+            "source": "viewil demo record",
+            "robot": robot,
+            "task": task,
+            "seed": int(seed),
+            "clutter": int(clutter),
+            "fps": float(fps),
+            "renderer": world.grabber.kind,
+            "truth": TRUTH_FILE,
+            "scene": SCENE_FILE,
+        }
+        writer = _Writer(RecordingWriter(path=out, camera=rig.camera, provenance=provenance, png_compression=1))
+        ok = False
+        try:
+            truth = world.run(per, fps, writer)
+            ok = True
+        finally:
+            writer.close(ok=ok)
+    finally:
+        world.close()
+    scene = {
+        "format": "viewil-scene",
+        "version": 1,
+        "task": task,
+        "table_top_z_m": 0.0,
+        "targets": demo.targets,
+        "objects": [o.to_json() for o in demo.objects],
+    }
+    _json(out / SCENE_FILE, scene)
+    _json(out / TRUTH_FILE, truth)
+    return out
+
+
+class HumanWorld:
+    """The pybullet world of one human demonstration (no robot): table, objects, hand, renderer."""
+
+    def __init__(self, cfg: SimConfig, rig: CameraRig, demo: HumanDemo, renderer: RendererChoice) -> None:
+        try:
+            import pybullet
+            import pybullet_data
+            from pybullet_utils.bullet_client import BulletClient
+        except ModuleNotFoundError as exc:
+            raise ModuleNotFoundError(
+                f"human demonstrations need pybullet ({exc}): pip install 'viewil[sim]'", name=exc.name
+            ) from exc
+        self.cfg, self.rig, self.demo = cfg, rig, demo
+        self._folder = tempfile.mkdtemp(prefix="viewil_human_")
+        c = self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        try:
+            # first: the EGL plugin draws only the bodies loaded after it
+            self.grabber = FrameGrabber(client=c, rig=rig, choice=renderer)
+            c.setAdditionalSearchPath(pybullet_data.getDataPath())
+            c.setGravity(0.0, 0.0, -9.81)
+            c.setTimeStep(TIME_STEP_S)
+            c.loadURDF("plane.urdf", [0.0, 0.0, -TABLE_HEIGHT_M])
+            table = c.loadURDF(
+                "table/table.urdf",
+                [0.5, 0.0, -TABLE_HEIGHT_M],
+                c.getQuaternionFromEuler([0.0, 0.0, math.pi / 2]),
+                useFixedBase=True,
+            )
+            c.changeDynamics(table, -1, lateralFriction=cfg.table_friction)
+            cup = CupSpec(
+                radius_m=cfg.cup_radius_m,
+                height_m=cfg.cup_height_m,
+                mass_kg=cfg.cup_mass_kg,
+                friction=cfg.cup_friction,
+            )
+            self.bodies = {o.name: load(c, o, Path(self._folder), cup=cup) for o in demo.objects}
+            self.hand = GloveHand(c)
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        grabber = getattr(self, "grabber", None)
+        if grabber is not None:
+            grabber.close()
+        if self.client is not None:
+            self.client.disconnect()
+            self.client = None
+        shutil.rmtree(self._folder, ignore_errors=True)
+
+    def run(self, per: int, fps: float, writer: _Writer) -> dict[str, Any]:
+        """Step, pose, render and record every frame; the truth as ``truth.json`` holds it."""
+        c, tl, demo = self.client, self.demo.timeline, self.demo
+        n_frames = math.floor(tl.end_s * fps + 1e-9) + 1
+        total = (n_frames - 1) * per
+        events: dict[int, list[tuple[str, str]]] = {}
+        for t, kind, name in tl.events:
+            events.setdefault(math.ceil(t / TIME_STEP_S - 1e-9), []).append((kind, name))
+        names = [o.name for o in demo.objects]
+        wrist = np.zeros((n_frames, 3))
+        contact = np.zeros(n_frames, dtype=bool)
+        positions = np.zeros((len(names), n_frames, 3))
+        held: tuple[int, np.ndarray, Any] | None = None  # (body, offset from the wrist, orientation)
+        grasp_frames: dict[str, int] = {}
+        release_frames: dict[str, int] = {}
+        for s in range(total + 1):
+            t = s * TIME_STEP_S
+            w, curl = tl.at(t)
+            for kind, name in events.get(s, []):
+                body = self.bodies[name]
+                if kind == "attach":
+                    pos, orn = c.getBasePositionAndOrientation(body)
+                    held = (body, np.asarray(pos) - w, orn)
+                    grasp_frames[name] = math.ceil(s / per)
+                else:
+                    held = None
+                    release_frames[name] = math.ceil(s / per)
+            if s % per == 0:
+                i = s // per
+                self.hand.pose(w, curl)
+                wrist[i] = w
+                contact[i] = held is not None
+                for k, name in enumerate(names):
+                    positions[k, i] = c.getBasePositionAndOrientation(self.bodies[name])[0]
+                rgb, depth, _ = self.grabber.grab()
+                writer.put(i / fps, rgb, depth)
+            if s < total:
+                c.stepSimulation()
+                if held is not None:
+                    w_next = tl.at(t + TIME_STEP_S)[0]
+                    body, offset, orn = held
+                    c.resetBasePositionAndOrientation(body, list(w_next + offset), orn)
+                    c.resetBaseVelocity(body, list((w_next - w) / TIME_STEP_S), [0.0, 0.0, 0.0])
+        labels = {o.name: o.label for o in demo.objects}
+        return {
+            "format": "viewil-truth",
+            "version": 1,
+            "task": demo.task,
+            "tag": labels[demo.targets[0]],
+            "tags": [labels[n] for n in demo.targets],
+            "times_s": (np.arange(n_frames) / fps).tolist(),
+            "wrist_m": wrist.tolist(),
+            "contact": contact.tolist(),
+            "objects": [
+                {"name": n, "label": labels[n], "positions_m": positions[k].tolist()} for k, n in enumerate(names)
+            ],
+            "subtasks": [
+                {"tag": labels[n], "grasp_frame": grasp_frames.get(n), "release_frame": release_frames.get(n)}
+                for n in demo.targets
+            ],
+            "goals_m": [g.tolist() for g in demo.goals_m],
+            "waypoints_m": [p.tolist() for p in tl.corners],
+            "hand_offset_m": list(HAND_OFFSET_M),
+            "frame": "robot base, metres; table top at z = 0",
+        }
+
+
+def scene_from_json(path: str | Path, *, name: str = TAG) -> Scene:
+    """The ``Scene`` (start position and yaw of object ``name``) a simulated robot's reset takes from scene.json."""
+    file = Path(path)
+    if file.is_dir():
+        file = file / SCENE_FILE
+    try:
+        data = json.loads(file.read_text(encoding="utf-8"))
+        obj = next(o for o in data["objects"] if o["name"] == name)
+        return Scene(object_position_m=np.asarray(obj["position_m"], dtype=np.float64), object_yaw_rad=obj["yaw_rad"])
+    except (OSError, ValueError, KeyError, TypeError, StopIteration) as exc:
+        raise ConfigError(f"{file}: not a scene.json with an object named {name!r}: {exc}", source=str(file)) from exc

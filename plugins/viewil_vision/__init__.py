@@ -1,0 +1,27 @@
+"""Colour-based detectors for prior extraction from RGB-D video (OpenCV; ``pip install 'viewil[vision]'``).
+
+- ``MarkerHandDetector`` (entry point ``marker``, group ``viewil.hand_detectors``): the hand by the colour of a
+  glove or wristband; wrist pixel by ``wrist_rule`` (the blob's centroid, or its arm end).
+- ``ColorObjectDetector`` (entry point ``color``, group ``viewil.object_detectors``): objects by colour from a
+  palette file (``load_palette``; ``DEFAULT_PALETTE`` matches the simulated cup and four distractor colours).
+- ``viewil_vision.hsv``: the shared segmentation (HSV ranges, blobs, boxes, centroids, scores).
+"""
+
+from viewil_vision.color import ColorObjectDetector, ColorParams
+from viewil_vision.hsv import Blob, HsvRange
+from viewil_vision.marker import MarkerHandDetector, MarkerParams, wrist_pixel
+from viewil_vision.palette import DEFAULT_PALETTE, Palette, check_palette, load_palette
+
+__all__ = [
+    "Blob",
+    "ColorObjectDetector",
+    "ColorParams",
+    "DEFAULT_PALETTE",
+    "HsvRange",
+    "MarkerHandDetector",
+    "MarkerParams",
+    "Palette",
+    "check_palette",
+    "load_palette",
+    "wrist_pixel",
+]

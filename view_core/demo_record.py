@@ -1,0 +1,156 @@
+"""``viewil demo record``: a simulated human demonstration recorded by a robot plugin that can render one.
+
+``HumanDemoRecorder`` is an optional interface a Robot plugin may also implement (the ``pybullet-panda`` world
+does): ``record_human(task, ...)`` writes a ``viewil-rgbd`` recording of a demonstrator's hand doing ``task`` with
+``clutter`` distractors, plus ``scene.json`` and ``truth.json`` beside it, and returns the folder. The core names
+no plugin: ``record`` creates the robot through the Registry and checks that it implements this interface.
+
+``add_parser(sub)`` adds ``demo record --task {pick,push,move,sequence} [--clutter N] [--seed S] [--fps 20]
+[--width 640 --height 480] [--robot pybullet-panda] [--renderer auto] --out DIR`` to the main parser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, Literal
+
+from view_core.errors import PluginInterfaceError
+from view_core.interfaces import Robot
+from view_core.registry import Registry
+
+__all__ = ["HumanDemoRecorder", "HumanTask", "HUMAN_TASKS", "record", "add_parser"]
+
+HumanTask = Literal["pick", "push", "move", "sequence"]
+HUMAN_TASKS: tuple[HumanTask, ...] = ("pick", "push", "move", "sequence")
+#: bounds of the command's arguments
+MAX_CLUTTER = 12
+MAX_SEED = 2**63 - 1
+MAX_IMAGE_PX = 4096
+
+
+class HumanDemoRecorder(ABC):
+    """A robot (usually a simulator) that can record a human demonstration video of a task."""
+
+    @abstractmethod
+    def record_human(
+        self,
+        task: HumanTask,
+        *,
+        clutter: int,
+        seed: int,
+        fps: float,
+        width_px: int,
+        height_px: int,
+        out_dir: str | Path,
+        renderer: str = "auto",
+    ) -> Path:
+        """Record ``task`` (pick, push, move, or sequence: move A then move B) into the new folder ``out_dir``.
+
+        clutter: distractor objects; seed: the same seed gives the same scene, motion and truth; fps: frames per
+        second; width_px, height_px: image size; renderer: "auto" (the fastest that loads), or a plugin's own names.
+        Returns ``out_dir``, holding the recording, ``scene.json`` and ``truth.json``.
+        """
+
+
+def record(
+    *,
+    task: HumanTask,
+    out_dir: str | Path,
+    robot: str = "pybullet-panda",
+    clutter: int = 0,
+    seed: int = 0,
+    fps: float = 20.0,
+    width_px: int = 640,
+    height_px: int = 480,
+    renderer: str = "auto",
+    registry: Registry | None = None,
+) -> Path:
+    """Create ``robot`` through the Registry and have it record ``task`` (``HumanDemoRecorder.record_human``)."""
+    reg = registry if registry is not None else Registry()
+    instance = reg.create(Robot, robot)
+    try:
+        if not isinstance(instance, HumanDemoRecorder):
+            raise PluginInterfaceError(
+                f"robot {robot!r} cannot record human demonstrations: {type(instance).__name__} does not implement "
+                "view_core.demo_record.HumanDemoRecorder (record_human)",
+                group="robots",
+                name=robot,
+                available=reg.names(Robot),
+            )
+        return instance.record_human(
+            task,
+            clutter=clutter,
+            seed=seed,
+            fps=fps,
+            width_px=width_px,
+            height_px=height_px,
+            out_dir=out_dir,
+            renderer=renderer,
+        )
+    finally:
+        instance.close()
+
+
+def _bounded(low: int, high: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text, 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    out = record(
+        task=args.task,
+        out_dir=args.out,
+        robot=args.robot,
+        clutter=args.clutter,
+        seed=args.seed,
+        fps=args.fps,
+        width_px=args.width,
+        height_px=args.height,
+        renderer=args.renderer,
+    )
+    from view_core.recording import open_recording
+
+    n = len(open_recording(out))
+    wall = time.perf_counter() - t0
+    sys.stderr.write(f"recorded {n} frames to {out} in {wall:.1f} s ({n / wall:.1f} frames/s)\n")
+    sys.stdout.write(f"{out}\n")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``demo`` and its ``record`` sub-command to the main parser's subparsers ``sub``."""
+    demo = sub.add_parser("demo", help="simulated human demonstrations")
+    dsub = demo.add_subparsers(dest="demo_command", required=True)
+    rec = dsub.add_parser(
+        "record", help="render a gloved hand doing a task, with distractors: a recording, scene.json, truth.json"
+    )
+    rec.add_argument("--task", choices=list(HUMAN_TASKS), required=True, help="sequence: move A, then move B")
+    rec.add_argument(
+        "--clutter", type=_bounded(0, MAX_CLUTTER), default=0, help=f"distractor objects, 0-{MAX_CLUTTER} (default 0)"
+    )
+    rec.add_argument("--seed", type=_bounded(0, MAX_SEED), default=0, help="scene and motion seed (default 0)")
+    rec.add_argument(
+        "--fps", type=_bounded(10, 60), default=20, help="frames per second, dividing 240 (default 20; 24, 30)"
+    )
+    rec.add_argument("--width", type=_bounded(16, MAX_IMAGE_PX), default=640, help="image width, pixels (640)")
+    rec.add_argument("--height", type=_bounded(12, MAX_IMAGE_PX), default=480, help="image height, pixels (480)")
+    rec.add_argument("--robot", default="pybullet-panda", help="a robot plugin implementing HumanDemoRecorder")
+    rec.add_argument(
+        "--renderer", default="auto", help="auto (EGL where it loads, else tiny with a warning), egl or tiny"
+    )
+    rec.add_argument("--out", required=True, help="the new folder to write the recording into")
+    rec.set_defaults(func=_cmd_record)
