@@ -1,9 +1,10 @@
 """``viewil demo record``: a simulated human demonstration recorded by a robot plugin that can render one.
 
 ``HumanDemoRecorder`` is an optional interface a Robot plugin may also implement (the ``pybullet-panda`` world
-does): ``record_human(task, ...)`` writes a ``viewil-rgbd`` recording of a demonstrator's hand doing ``task`` with
-``clutter`` distractors, plus ``scene.json`` and ``truth.json`` beside it, and returns the folder. The core names
-no plugin: ``record`` creates the robot through the Registry and checks that it implements this interface.
+does): ``record_human(HumanDemo(task=...), out_dir)`` writes a ``viewil-rgbd`` recording of a demonstrator's hand
+doing the task among ``clutter`` distractors, plus ``scene.json`` and ``truth.json`` beside it, and returns the
+folder. The core names no plugin: ``record`` creates the robot through the Registry and checks that it implements
+this interface.
 
 ``add_parser(sub)`` adds ``demo record --task {pick,push,move,sequence} [--clutter N] [--seed S] [--fps 20]
 [--width 640 --height 480] [--robot pybullet-panda] [--renderer auto] --out DIR`` to the main parser.
@@ -15,14 +16,16 @@ import argparse
 import sys
 import time
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from view_core.cli_args import int_arg
 from view_core.errors import PluginInterfaceError
 from view_core.interfaces import Robot
 from view_core.registry import Registry
 
-__all__ = ["HumanDemoRecorder", "HumanTask", "HUMAN_TASKS", "record", "add_parser"]
+__all__ = ["HumanDemo", "HumanDemoRecorder", "HumanTask", "HUMAN_TASKS", "record", "add_parser"]
 
 HumanTask = Literal["pick", "push", "move", "sequence"]
 HUMAN_TASKS: tuple[HumanTask, ...] = ("pick", "push", "move", "sequence")
@@ -32,41 +35,37 @@ MAX_SEED = 2**63 - 1
 MAX_IMAGE_PX = 4096
 
 
+@dataclass(frozen=True, kw_only=True)
+class HumanDemo:
+    """What to record: ``task`` (pick, push, move, or sequence: move A then move B) with ``clutter`` distractor
+    objects; ``seed``: the same seed gives the same scene, motion and truth; ``fps``: frames per second;
+    ``width_px``, ``height_px``: image size; ``renderer``: "auto" (the fastest that loads), or a plugin's own names.
+    """
+
+    task: HumanTask
+    clutter: int = 0
+    seed: int = 0
+    fps: float = 20.0
+    width_px: int = 640
+    height_px: int = 480
+    renderer: str = "auto"
+
+
 class HumanDemoRecorder(ABC):
     """A robot (usually a simulator) that can record a human demonstration video of a task."""
 
     @abstractmethod
-    def record_human(
-        self,
-        task: HumanTask,
-        *,
-        clutter: int,
-        seed: int,
-        fps: float,
-        width_px: int,
-        height_px: int,
-        out_dir: str | Path,
-        renderer: str = "auto",
-    ) -> Path:
-        """Record ``task`` (pick, push, move, or sequence: move A then move B) into the new folder ``out_dir``.
-
-        clutter: distractor objects; seed: the same seed gives the same scene, motion and truth; fps: frames per
-        second; width_px, height_px: image size; renderer: "auto" (the fastest that loads), or a plugin's own names.
-        Returns ``out_dir``, holding the recording, ``scene.json`` and ``truth.json``.
+    def record_human(self, demo: HumanDemo, out_dir: str | Path) -> Path:
+        """Record ``demo`` into the new folder ``out_dir``; returns it, holding the recording, ``scene.json`` and
+        ``truth.json``.
         """
 
 
 def record(
-    *,
-    task: HumanTask,
+    demo: HumanDemo,
     out_dir: str | Path,
+    *,
     robot: str = "pybullet-panda",
-    clutter: int = 0,
-    seed: int = 0,
-    fps: float = 20.0,
-    width_px: int = 640,
-    height_px: int = 480,
-    renderer: str = "auto",
     registry: Registry | None = None,
 ) -> Path:
     """Create ``robot`` through the Registry and have it record ``task`` (``HumanDemoRecorder.record_human``)."""
@@ -81,40 +80,15 @@ def record(
                 name=robot,
                 available=reg.names(Robot),
             )
-        return instance.record_human(
-            task,
-            clutter=clutter,
-            seed=seed,
-            fps=fps,
-            width_px=width_px,
-            height_px=height_px,
-            out_dir=out_dir,
-            renderer=renderer,
-        )
+        return instance.record_human(demo, out_dir)
     finally:
         instance.close()
 
 
-def _bounded(low: int, high: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            value = int(text, 10)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {text!r}") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {value}")
-        return value
-
-    parse.__name__ = "integer"
-    return parse
-
-
 def _cmd_record(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    out = record(
+    demo = HumanDemo(
         task=args.task,
-        out_dir=args.out,
-        robot=args.robot,
         clutter=args.clutter,
         seed=args.seed,
         fps=args.fps,
@@ -122,6 +96,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         height_px=args.height,
         renderer=args.renderer,
     )
+    out = record(demo, args.out, robot=args.robot)
     from view_core.recording import open_recording
 
     n = len(open_recording(out))
@@ -140,14 +115,14 @@ def add_parser(sub: Any) -> None:
     )
     rec.add_argument("--task", choices=list(HUMAN_TASKS), required=True, help="sequence: move A, then move B")
     rec.add_argument(
-        "--clutter", type=_bounded(0, MAX_CLUTTER), default=0, help=f"distractor objects, 0-{MAX_CLUTTER} (default 0)"
+        "--clutter", type=int_arg(0, MAX_CLUTTER), default=0, help=f"distractor objects, 0-{MAX_CLUTTER} (default 0)"
     )
-    rec.add_argument("--seed", type=_bounded(0, MAX_SEED), default=0, help="scene and motion seed (default 0)")
+    rec.add_argument("--seed", type=int_arg(0, MAX_SEED), default=0, help="scene and motion seed (default 0)")
     rec.add_argument(
-        "--fps", type=_bounded(10, 60), default=20, help="frames per second, dividing 240 (default 20; 24, 30)"
+        "--fps", type=int_arg(10, 60), default=20, help="frames per second, dividing 240 (default 20; 24, 30)"
     )
-    rec.add_argument("--width", type=_bounded(16, MAX_IMAGE_PX), default=640, help="image width, pixels (640)")
-    rec.add_argument("--height", type=_bounded(12, MAX_IMAGE_PX), default=480, help="image height, pixels (480)")
+    rec.add_argument("--width", type=int_arg(16, MAX_IMAGE_PX), default=640, help="image width, pixels (640)")
+    rec.add_argument("--height", type=int_arg(12, MAX_IMAGE_PX), default=480, help="image height, pixels (480)")
     rec.add_argument("--robot", default="pybullet-panda", help="a robot plugin implementing HumanDemoRecorder")
     rec.add_argument(
         "--renderer", default="auto", help="auto (EGL where it loads, else tiny with a warning), egl or tiny"

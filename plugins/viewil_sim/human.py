@@ -42,10 +42,11 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
+from view_core.demo_record import HumanDemo as DemoRequest
 from view_core.errors import ConfigError, RecordingError, ShapeError
 from view_core.model import Box, Scene, TaskKind
 from view_core.recording import RecordingWriter
@@ -283,20 +284,11 @@ def _json(path: Path, data: dict[str, Any]) -> None:
 
 
 def record_human(
-    cfg: SimConfig,
-    task: str,
-    *,
-    clutter: int,
-    seed: int,
-    fps: float,
-    width_px: int,
-    height_px: int,
-    out_dir: str | Path,
-    workspace: Box,
-    renderer: RendererChoice = "auto",
-    robot: str = "pybullet-panda",
+    cfg: SimConfig, request: DemoRequest, *, out_dir: str | Path, workspace: Box, robot: str = "pybullet-panda"
 ) -> Path:
-    """Record a human demonstration of ``task`` into ``out_dir`` (module docstring); returns ``out_dir``."""
+    """Record ``request`` into ``out_dir`` (module docstring); returns ``out_dir``."""
+    task, clutter, seed, fps = request.task, request.clutter, request.seed, request.fps
+    width_px, height_px, renderer = request.width_px, request.height_px, cast(RendererChoice, request.renderer)
     per = _check_fps(fps)
     if width_px < 16 or height_px < 12:
         raise ConfigError(f"demo record: the image must be at least 16 x 12 pixels, got {width_px} x {height_px}")

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from view_core.demo_record import HumanDemoRecorder, HumanTask
+from view_core.demo_record import HumanDemo, HumanDemoRecorder
 from view_core.errors import RobotNotConnectedError, ShapeError
 from view_core.interfaces import Demonstrator, Robot
 from view_core.model import Box, Camera, Demonstration, Plan, RolloutResult, Scene, TaskKind
@@ -198,36 +198,15 @@ class PandaWorld(Robot, Demonstrator, HumanDemoRecorder):
         return record(stage, script, scene)
 
     # human demonstrations ----------------------------------------------------------------------------------------
-    def record_human(
-        self,
-        task: HumanTask,
-        *,
-        clutter: int,
-        seed: int,
-        fps: float,
-        width_px: int,
-        height_px: int,
-        out_dir: str | Path,
-        renderer: str = "auto",
-    ) -> Path:
-        """A gloved hand doing ``task`` among ``clutter`` distractors, from this world's fixed camera pose
+    def record_human(self, demo: HumanDemo, out_dir: str | Path) -> Path:
+        """A gloved hand doing ``demo.task`` among ``demo.clutter`` distractors, from this world's fixed camera pose
         (``viewil_sim.human``): a viewil-rgbd recording plus scene.json and truth.json in ``out_dir``.
 
-        renderer: "auto" (pybullet's EGL plugin, falling back to the tiny renderer with a warning), "egl" or "tiny".
+        demo.renderer: "auto" (pybullet's EGL plugin, falling back to the tiny renderer with a warning), "egl" or
+        "tiny".
         """
         from viewil_sim.human import record_human
 
-        if renderer not in ("auto", "egl", "tiny"):
-            raise ShapeError(f"record_human: renderer must be auto, egl or tiny; got {renderer!r}")
-        return record_human(
-            self.config,
-            task,
-            clutter=clutter,
-            seed=seed,
-            fps=fps,
-            width_px=width_px,
-            height_px=height_px,
-            out_dir=out_dir,
-            workspace=self._workspace,
-            renderer=renderer,  # type: ignore[arg-type]  # checked above
-        )
+        if demo.renderer not in ("auto", "egl", "tiny"):
+            raise ShapeError(f"record_human: renderer must be auto, egl or tiny; got {demo.renderer!r}")
+        return record_human(self.config, demo, out_dir=out_dir, workspace=self._workspace)

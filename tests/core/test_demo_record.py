@@ -12,7 +12,7 @@ from fake_world import FakeWorld
 from plugin_fakes import registry_with
 
 from view_core import demo_record
-from view_core.demo_record import HUMAN_TASKS, HumanDemoRecorder, add_parser, record
+from view_core.demo_record import HUMAN_TASKS, HumanDemo, HumanDemoRecorder, add_parser, record
 from view_core.errors import PluginInterfaceError
 
 
@@ -22,11 +22,19 @@ class RecordingFakeWorld(FakeWorld, HumanDemoRecorder):
     calls: ClassVar[list[dict]] = []
     closed = 0
 
-    def record_human(self, task, *, clutter, seed, fps, width_px, height_px, out_dir, renderer="auto") -> Path:
+    def record_human(self, demo, out_dir) -> Path:
         out = Path(out_dir)
         out.mkdir(parents=True)
+        d = demo
         RecordingFakeWorld.calls.append(
-            dict(task=task, clutter=clutter, seed=seed, fps=fps, size=(width_px, height_px), renderer=renderer)
+            dict(
+                task=d.task,
+                clutter=d.clutter,
+                seed=d.seed,
+                fps=d.fps,
+                size=(d.width_px, d.height_px),
+                renderer=d.renderer,
+            )
         )
         return out
 
@@ -44,7 +52,7 @@ def parser() -> argparse.ArgumentParser:
 def test_record_creates_the_robot_through_the_registry_and_closes_it(tmp_path):
     RecordingFakeWorld.calls.clear()
     reg = registry_with("robots", fake_recorder=RecordingFakeWorld)
-    out = record(task="push", out_dir=tmp_path / "d", robot="fake-recorder", clutter=3, seed=7, registry=reg)
+    out = record(HumanDemo(task="push", clutter=3, seed=7), tmp_path / "d", robot="fake-recorder", registry=reg)
     assert out == tmp_path / "d" and out.is_dir()
     assert RecordingFakeWorld.calls == [
         dict(task="push", clutter=3, seed=7, fps=20.0, size=(640, 480), renderer="auto")
@@ -55,7 +63,7 @@ def test_record_creates_the_robot_through_the_registry_and_closes_it(tmp_path):
 def test_a_robot_that_cannot_record_human_demos_is_a_clear_error(tmp_path):
     reg = registry_with("robots", plain_fake=FakeWorld)
     with pytest.raises(PluginInterfaceError, match="cannot record human demonstrations.*HumanDemoRecorder"):
-        record(task="pick", out_dir=tmp_path / "d", robot="plain-fake", registry=reg)
+        record(HumanDemo(task="pick"), tmp_path / "d", robot="plain-fake", registry=reg)
     assert not (tmp_path / "d").exists()
 
 

@@ -12,7 +12,7 @@ from viewil_sim.clutter import PATH_CLEARANCE_M, path_distance
 from viewil_sim.human import HUMAN_TASKS, HumanWorld, Timeline, plan_demo, scene_from_json
 from viewil_sim.renderer import EglUnavailableWarning, FrameGrabber
 
-from view_core.demo_record import HumanDemoRecorder
+from view_core.demo_record import HumanDemo, HumanDemoRecorder
 from view_core.errors import ConfigError, RecordingError, ShapeError
 from view_core.recording import open_recording
 from view_core.registry import Registry
@@ -24,9 +24,10 @@ def record(world, out, task="pick", *, clutter=2, seed=3, width=W, height=H, ren
     # where EGL does not load the fallback warns; that is tested below, and not a failure of these tests
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EglUnavailableWarning)
-        return world.record_human(
-            task, clutter=clutter, seed=seed, fps=20, width_px=width, height_px=height, out_dir=out, renderer=renderer
+        demo = HumanDemo(
+            task=task, clutter=clutter, seed=seed, fps=20, width_px=width, height_px=height, renderer=renderer
         )
+        return world.record_human(demo, out)
 
 
 @pytest.fixture(scope="module")
@@ -206,7 +207,7 @@ def test_bad_arguments_are_refused_before_anything_is_written(world, tmp_path):
     with pytest.raises(ShapeError, match="task must be one of"):
         record(world, tmp_path / "x", "wave")
     with pytest.raises(ConfigError, match="fps"):
-        world.record_human("pick", clutter=0, seed=0, fps=25, width_px=W, height_px=H, out_dir=tmp_path / "y")
+        world.record_human(HumanDemo(task="pick", fps=25, width_px=W, height_px=H), tmp_path / "y")
     with pytest.raises(ShapeError, match="clutter"):
         record(world, tmp_path / "z", clutter=99)
     (tmp_path / "full").mkdir()

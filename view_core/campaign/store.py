@@ -27,6 +27,7 @@ schema version is refused with a ConfigError naming the file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -374,7 +375,7 @@ class ResultReader(_Reads):
         except sqlite3.Error as exc:
             raise _sql_problem(self.path, exc) from exc
         self._db.row_factory = sqlite3.Row
-        try:
+        with _closed_on_error(self._db, self.path):
             version = int(self._db.execute("PRAGMA user_version").fetchone()[0])
             if version == 0:
                 raise ConfigError(
@@ -385,12 +386,6 @@ class ResultReader(_Reads):
             if version != SCHEMA_VERSION:
                 raise _version_problem(self.path, version)
             _check_tables(self.path, self._db)
-        except sqlite3.Error as exc:
-            self._db.close()
-            raise _sql_problem(self.path, exc) from exc
-        except BaseException:
-            self._db.close()
-            raise
 
     def __enter__(self) -> ResultReader:
         return self
@@ -420,14 +415,8 @@ class ResultStore(_Reads):
         except sqlite3.Error as exc:
             raise _sql_problem(self.path, exc) from exc
         self._db.row_factory = sqlite3.Row
-        try:
+        with _closed_on_error(self._db, self.path):
             self._open()
-        except sqlite3.Error as exc:
-            self._db.close()
-            raise _sql_problem(self.path, exc) from exc
-        except BaseException:
-            self._db.close()
-            raise
 
     def _open(self) -> None:
         version = int(self._db.execute("PRAGMA user_version").fetchone()[0])
@@ -807,3 +796,16 @@ def _filters(prefix: str, campaign_id: int | None, stage: str | None) -> tuple[s
         sql += f" AND {prefix}stage = ?"
         args.append(stage)
     return sql, args
+
+
+@contextlib.contextmanager
+def _closed_on_error(db: sqlite3.Connection, path: Path) -> Iterator[None]:
+    """Close ``db`` if the block raises; an sqlite3 error becomes the one-line ConfigError naming ``path``."""
+    try:
+        yield
+    except sqlite3.Error as exc:
+        db.close()
+        raise _sql_problem(path, exc) from exc
+    except BaseException:
+        db.close()
+        raise
