@@ -177,3 +177,34 @@ def test_ray_temp_dir_stays_under_the_unix_socket_limit(tmp_path):
     short = ray_temp_dir(deep)
     assert short != deep / "ray" and len(str(short)) + 72 <= 107
     assert ray_temp_dir(deep) == short  # stable for one run folder
+
+
+class CountingSerial(SerialBackend):
+    """A serial backend that records the size of every batch the driver hands it."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.batches: list[int] = []
+
+    def run(self, batch):
+        assert isinstance(batch.trials, list)
+        self.batches.append(len(batch.trials))
+        super().run(batch)
+
+
+def test_the_driver_streams_the_grid_to_the_backend_in_bounded_batches(tmp_path, monkeypatch):
+    import view_core.campaign.driver as driver
+
+    monkeypatch.setattr(driver, "BATCH_TRIALS", 3)
+    small, spec = parse_spec(spec_text(trials=2)), parse_spec(spec_text(trials=4))  # 8, then 16 trials
+    first = CountingSerial(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT)
+    assert run_campaign(small, backend=first, db_path=tmp_path / "r.db").done == 8 and first.batches == [3, 3, 2]
+    # grown to 4 trials a cell: only the 8 new ones are handed over, in batches again, in the grid's order
+    grown = CountingSerial(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT)
+    summary = run_campaign(spec, backend=grown, db_path=tmp_path / "r.db", extend=True)
+    assert (summary.done, summary.skipped) == (8, 8) and grown.batches == [3, 3, 2]
+    order = [t.key for t in sorted(rows(tmp_path / "r.db").values(), key=lambda t: t.id)]
+    old = {t.key for t in expand(small)}
+    assert order[8:] == [t.key for t in expand(spec) if t.key not in old]
+    again = CountingSerial(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT)
+    assert run_campaign(spec, backend=again, db_path=tmp_path / "r.db").skipped == 16 and again.batches == []

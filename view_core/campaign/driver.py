@@ -19,18 +19,19 @@ configs whose ``residual_path`` is the file's absolute path on this machine (the
 
 from __future__ import annotations
 
+import itertools
 import json
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
 from typing import Any, Literal
 
-from view_core.campaign.grid import MAIN, TRAIN, PlannedTrial, count_trials, expand, expand_training, format_value
+from view_core.campaign.grid import MAIN, TRAIN, PlannedTrial, count_trials, format_value, iter_training, iter_trials
 from view_core.campaign.meta import run_metadata
 from view_core.campaign.residual import ResidualModel, check_model_loads, fit_residual
 from view_core.campaign.rows import CampaignRow, RunStatus
@@ -51,6 +52,10 @@ __all__ = [
     "RichProgress",
     "LineProgress",
 ]
+
+
+#: trials handed to the backend per ``Backend.run``: the driver streams the grid in batches of this size
+BATCH_TRIALS = 10_000
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -316,21 +321,23 @@ def _plan_campaign(
 
 def _refuse_conflicts(store: ResultStore, known: CampaignRow, spec: CampaignSpec, db: Path) -> None:
     """A stored trial whose config or seed differs from this spec's (e.g. a LearnConfig default that changed)."""
-    plain = [t for t in expand(spec, residual_path="-") if not spec.uses_residual(t.variant)]
-    _check_conflicts(store, known.id, expand_training(spec) + plain, db)
+    plain = (t for t in iter_trials(spec, residual_path="-") if not spec.uses_residual(t.variant))
+    _check_conflicts(store, known.id, itertools.chain(iter_training(spec), plain), db)
 
 
-def _check_conflicts(store: ResultStore, campaign_id: int, trials: list[PlannedTrial], db_path: Path) -> None:
+def _check_conflicts(store: ResultStore, campaign_id: int, trials: Iterable[PlannedTrial], db_path: Path) -> None:
     existing = store.existing(campaign_id)
-    bad = [
-        (t, existing[t.key])
-        for t in trials
-        if t.key in existing and (existing[t.key].config_hash != t.config.digest() or existing[t.key].seed != t.seed)
-    ]
-    if bad:
-        t, old = bad[0]
+    first: tuple[PlannedTrial, Any] | None = None
+    n_bad = 0
+    for t in trials:  # streamed: the grid is never held whole
+        old = existing.get(t.key)
+        if old is not None and (old.config_hash != t.config.digest() or old.seed != t.seed):
+            n_bad += 1
+            first = first or (t, old)
+    if first is not None:
+        t, old = first
         raise ConfigError(
-            f"{db_path}: holds {len(bad)} trial(s) of this campaign run with a different configuration or seed, "
+            f"{db_path}: holds {n_bad} trial(s) of this campaign run with a different configuration or seed, "
             f"e.g. {t.key} (stored config {old.config_hash}, seed {old.seed}; the spec gives {t.config.digest()}, "
             f"seed {t.seed}); use another --db or restore the spec",
             source=str(db_path),
@@ -340,7 +347,7 @@ def _check_conflicts(store: ResultStore, campaign_id: int, trials: list[PlannedT
 
 def _run_stage(
     stage: str,
-    trials: list[PlannedTrial],
+    trials: Callable[[], Iterable[PlannedTrial]],
     *,
     spec: CampaignSpec,
     store: ResultStore,
@@ -353,14 +360,22 @@ def _run_stage(
     run_as: dict[str, PlannedTrial] | None = None,
     artifacts: dict[str, bytes] | None = None,
 ) -> ProgressState:
-    """Run what of ``trials`` is not stored. ``run_as``: by key, the trial the backend runs in a stored trial's place
-    (the same trial with a machine-local residual path).
+    """Run what of the stage's trials is not stored, streamed from ``trials()`` (called once to check and count, once
+    to run) to the backend in batches of ``BATCH_TRIALS``, so memory does not grow with the grid. ``run_as``: by key,
+    the trial the backend runs in a stored trial's place (the same trial with a machine-local residual path).
     """
-    _check_conflicts(store, campaign_id, trials, store.path)
+    _check_conflicts(store, campaign_id, trials(), store.path)
     existing = store.existing(campaign_id)
-    todo = [t for t in trials if t.key not in existing or (retry_failed and existing[t.key].status == "failed")]
-    state = ProgressState(stage=stage, total=len(trials), skipped=len(trials) - len(todo))
-    stored_as = {t.key: t for t in todo}
+
+    def needed(t: PlannedTrial) -> bool:
+        return t.key not in existing or (retry_failed and existing[t.key].status == "failed")
+
+    total = n_todo = 0
+    for t in trials():
+        total += 1
+        n_todo += needed(t)
+    state = ProgressState(stage=stage, total=total, skipped=total - n_todo)
+    stored_as = {t.key: t for t in trials() if t.key in run_as} if run_as else {}
     if observer:
         observer(state)
 
@@ -406,8 +421,9 @@ def _run_stage(
                 observer(state)
 
     policy = RetryPolicy(timeout_s=spec.campaign.timeout_s, retries=spec.campaign.retries)
-    runnable = [run_as.get(t.key, t) for t in todo] if run_as else todo
-    backend.run(Batch(runnable, policy, emit, on_running, artifacts))
+    runnable = ((run_as or {}).get(t.key, t) for t in trials() if needed(t))
+    while batch := list(itertools.islice(runnable, BATCH_TRIALS)):
+        backend.run(Batch(batch, policy, emit, on_running, artifacts))
     state.running = 0
     return state
 
@@ -432,9 +448,10 @@ def _signals_stop_the_run() -> Iterator[None]:
 
 def _residual_trials(
     spec: CampaignSpec, model: ResidualModel
-) -> tuple[list[PlannedTrial], dict[str, PlannedTrial], dict[str, bytes]]:
-    """The evaluation trials as stored (the model by its run-folder name), as run (its path here), its bytes."""
-    trials = expand(spec, residual_path=model.name)
+) -> tuple[Callable[[], Iterator[PlannedTrial]], dict[str, PlannedTrial], dict[str, bytes]]:
+    """The evaluation trials as stored (the model by its run-folder name, streamed), as run where the model is used
+    (its path here, by key), and the model's bytes.
+    """
     local = str(model.path)
     run_as = {
         t.key: PlannedTrial(
@@ -446,10 +463,10 @@ def _residual_trials(
             seed=t.seed,
             config=t.config.model_copy(update={"residual_path": local}),
         )
-        for t in trials
+        for t in iter_trials(spec, residual_path=model.name)
         if t.config.residual_path is not None
     }
-    return trials, run_as, {local: model.path.read_bytes()}
+    return (lambda: iter_trials(spec, residual_path=model.name)), run_as, {local: model.path.read_bytes()}
 
 
 def run_campaign(
@@ -524,9 +541,9 @@ def run_campaign(
                     observer=observer,
                 )
                 if spec.residual is None:
-                    summary.stages[MAIN] = _run_stage(MAIN, expand(spec), **common)
+                    summary.stages[MAIN] = _run_stage(MAIN, lambda: iter_trials(spec), **common)
                 else:
-                    summary.stages[TRAIN] = _run_stage(TRAIN, expand_training(spec), **common)
+                    summary.stages[TRAIN] = _run_stage(TRAIN, lambda: iter_training(spec), **common)
                     model = fit_residual(spec, store, campaign_id, run_dir, registry)
                     if model.note:
                         note(model.note)
