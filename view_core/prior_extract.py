@@ -14,7 +14,12 @@ Per frame (one pass, one frame in memory at a time):
 2. Objects: the object detector on the whole frame; one detection per name (the most confident, or with several,
    the one nearest that name's last pixel). Its pixel is the detection's centroid (box centre without one); its
    depth the median of the valid depths under its mask (``depth_at`` at the pixel without a mask); its 3-D point the
-   pixel deprojected at that depth. The hand-object gap is the 3-D distance from the wrist to the nearest of (up to
+   pixel deprojected at that depth, then (``object_depth_rule = "centre_behind_surface"``, the default) moved away
+   from the camera along its viewing ray by half its visible width: depth sees the surface facing the camera, and a
+   round object's centre lies its radius behind it; the visible width is the smaller of the box's width and height
+   in metres (px * depth / fx, fy), a round object's diameter. ``"surface"`` keeps the surface point (flat objects
+   seen face on). ``wrist_depth_rule`` applies the same rule to the wrist with the hand box (off by default: a hand
+   is flatter than it is wide). The hand-object gap is the 3-D distance from the wrist to the nearest of (up to
    ``max_gap_points``) deprojected mask pixels.
 
 Contact (the demonstrator touches an object), per object name, from proximity and the object's motion:
@@ -56,7 +61,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -76,6 +81,8 @@ __all__ = [
     "anchor_boxes",
     "contact_from_gaps",
     "interpolate_missing",
+    "visible_width_m",
+    "behind_surface",
     "extract_prior",
 ]
 
@@ -98,6 +105,14 @@ class PriorExtractionConfig(Params):
     )
     anchor_aspects: tuple[float, ...] = Field((0.5, 1.0, 2.0), min_length=1, description="anchor width / height")
     max_gap_points: int = Field(256, ge=1, le=100_000, description="mask pixels used for the hand-object gap")
+    object_depth_rule: Literal["centre_behind_surface", "surface"] = Field(
+        "centre_behind_surface",
+        description="an object's 3-D point: its visible surface, or its centre half its visible width (m) behind it",
+    )
+    wrist_depth_rule: Literal["centre_behind_surface", "surface"] = Field(
+        "surface",
+        description="the wrist: the hand's visible surface, or half the hand box's visible width (m) behind it",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> PriorExtractionConfig:
@@ -343,6 +358,22 @@ def _object_depth(det: ObjectDetection, pixel: np.ndarray, depth: np.ndarray, ra
     return float(depth_at(depth, pixel[None, :], radius_px=radius_px)[0])
 
 
+def visible_width_m(camera: Camera, box_px: np.ndarray, depth_m: float) -> float:
+    """The smaller of a box's (x0, y0, x1, y1) width and height at ``depth_m``, in metres (pinhole: px * z / f)."""
+    b = np.asarray(box_px, dtype=np.float64).reshape(4)
+    return float(min((b[2] - b[0]) * depth_m / camera.fx_px, (b[3] - b[1]) * depth_m / camera.fy_px))
+
+
+def behind_surface(camera: Camera, point_m: np.ndarray, distance_m: float) -> np.ndarray:
+    """point_m (3,) base frame moved ``distance_m`` further from the camera along its viewing ray."""
+    p = np.asarray(point_m, dtype=np.float64)
+    ray = p - camera.world_from_camera[:3, 3]
+    norm = float(np.linalg.norm(ray))
+    if not np.isfinite(distance_m) or distance_m <= 0 or norm == 0:
+        return p
+    return np.asarray(p + ray * (distance_m / norm))
+
+
 def _choose(dets: list[ObjectDetection], last_px: np.ndarray | None) -> ObjectDetection:
     if len(dets) == 1 or last_px is None:
         return dets[0]
@@ -404,6 +435,9 @@ def _measure(rec: Recording, hands: HandDetector, objects: ObjectDetector, cfg: 
             d = depth_at(frame.depth_m, wrist[None, :], radius_px=cfg.depth_radius_px)
             if np.isfinite(d[0]):
                 tr.wrist_m[i] = camera.deproject(wrist[None, :], d)[0]
+                if cfg.wrist_depth_rule == "centre_behind_surface":
+                    half = visible_width_m(camera, tr.hand_box[i], float(d[0])) / 2
+                    tr.wrist_m[i] = behind_surface(camera, tr.wrist_m[i], half)
         by_name: dict[str, list[ObjectDetection]] = {}
         for det in objects.detect(frame.rgb):
             by_name.setdefault(det.tag, []).append(det)
@@ -418,6 +452,8 @@ def _measure(rec: Recording, hands: HandDetector, objects: ObjectDetector, cfg: 
             z = _object_depth(det, pixel, frame.depth_m, cfg.depth_radius_px)
             if np.isfinite(z):
                 o["point"][i] = camera.deproject(pixel[None, :], np.array([z]))[0]
+                if cfg.object_depth_rule == "centre_behind_surface":
+                    o["point"][i] = behind_surface(camera, o["point"][i], visible_width_m(camera, det.box_px, z) / 2)
             if np.all(np.isfinite(tr.wrist_m[i])):
                 pts = surface if surface.shape[0] else o["point"][i][None, :]
                 if np.all(np.isfinite(pts)):

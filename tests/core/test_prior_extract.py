@@ -19,9 +19,11 @@ from view_core.prior_extract import (
     PriorExtraction,
     PriorExtractionConfig,
     anchor_boxes,
+    behind_surface,
     contact_from_gaps,
     extract_prior,
     interpolate_missing,
+    visible_width_m,
 )
 from view_core.recording import RecordingWriter
 
@@ -35,6 +37,7 @@ YELLOW = (220, 200, 30)
 BLUE = (30, 60, 200)
 GLOVE_R_M = 0.04
 CUP_R_M, CUP_H_M = 0.03, 0.08
+SURFACE = PriorExtractionConfig(object_depth_rule="surface")
 BOX_R_M, BOX_H_M = 0.03, 0.06
 WRIST_Z_M = 0.10
 GRIP_OFFSET_M = np.array([-0.055, 0.0, WRIST_Z_M - CUP_H_M])  # the wrist beside the cup's top, holding its side
@@ -139,7 +142,9 @@ def write_scene(path: Path, *, glove: bool = True, drop_hand: tuple[int, ...] = 
 def scene(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], PriorExtraction]:
     path = tmp_path_factory.mktemp("prior") / "demo"
     truth = write_scene(path)
-    return path, truth, extract_prior(path)
+    # this synthetic camera looks straight down on the cup's flat top and the truth is that top face's centre, a
+    # visible surface: the "surface" depth rule fits it (the default, centre_behind_surface, is for round objects)
+    return path, truth, extract_prior(path, config=SURFACE)
 
 
 # the whole extraction -------------------------------------------------------------------------------------------------
@@ -215,7 +220,7 @@ def test_the_summary_is_json_ready(scene):
 
 def test_same_recording_same_prior(scene):
     path, _, res = scene
-    again = extract_prior(path)
+    again = extract_prior(path, config=SURFACE)
     np.testing.assert_array_equal(again.prior.hand.positions_m, res.prior.hand.positions_m)
     np.testing.assert_array_equal(again.kept, res.kept)
     assert again.tag_counts == res.tag_counts
@@ -312,3 +317,32 @@ def test_the_contact_rule_needs_motion_and_duration():
     assert contact_from_gaps(t, hidden, moving, wrist, cfg) == found
     short = PriorExtractionConfig(min_contact_s=5.0)
     assert contact_from_gaps(t, gap, moving, wrist, short) == []
+
+
+def test_centre_behind_surface_moves_the_object_half_its_visible_width_along_the_ray(scene):
+    path, _, res = scene
+    centre = extract_prior(path)  # default object_depth_rule: centre_behind_surface
+    cam = res.camera
+    seen = ~res.object_occluded & ~res.object_no_depth
+    surf, deep = res.prior.obj.positions_m[seen], centre.prior.obj.positions_m[seen]
+    origin = cam.world_from_camera[:3, 3]
+    # the same viewing ray, further away by half the box's smaller visible extent (the cup's diameter: ~CUP_R_M)
+    ray = (surf - origin) / np.linalg.norm(surf - origin, axis=1, keepdims=True)
+    shift = deep - surf
+    np.testing.assert_allclose(np.cross(shift, ray), 0.0, atol=1e-9)
+    along = np.einsum("ij,ij->i", shift, ray)
+    assert np.all(along > 0)
+    assert abs(float(np.median(along)) - CUP_R_M) < 0.01
+    assert centre.tag == res.tag
+
+
+def test_visible_width_and_behind_surface_helpers():
+    cam = Camera(
+        width_px=100, height_px=80, fx_px=200.0, fy_px=100.0, cx_px=50.0, cy_px=40.0, world_from_camera=np.eye(4)
+    )
+    # 40 px wide at fx 200 and 1 m: 0.2 m; 30 px high at fy 100: 0.3 m; the smaller is the width
+    assert visible_width_m(cam, np.array([10.0, 10.0, 50.0, 40.0]), 1.0) == pytest.approx(0.2)
+    p = behind_surface(cam, np.array([0.0, 0.0, 1.0]), 0.05)
+    np.testing.assert_allclose(p, [0.0, 0.0, 1.05])
+    np.testing.assert_allclose(behind_surface(cam, np.array([0.3, 0.0, 0.4]), 0.5), [0.6, 0.0, 0.8])
+    np.testing.assert_allclose(behind_surface(cam, np.array([0.3, 0.0, 0.4]), float("nan")), [0.3, 0.0, 0.4])
