@@ -201,7 +201,6 @@ class _Payload:
 
 
 def test_a_model_file_carrying_code_is_refused_and_nothing_runs(tmp_path):
-    pytest.importorskip("torch", reason="the mlp residual needs torch")
     import pickle
 
     from view_core.campaign.residual import ResidualModel, check_model_loads

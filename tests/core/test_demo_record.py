@@ -87,7 +87,6 @@ def test_the_parser_has_the_documented_defaults_and_choices():
 
 
 def test_the_command_records_with_the_simulated_panda(tmp_path, capsys):
-    pytest.importorskip("pybullet")
     out = tmp_path / "rec"
     args = parser().parse_args(
         ["demo", "record", "--task", "pick", "--width", "32", "--height", "24", "--renderer", "tiny", "--out", str(out)]
