@@ -61,6 +61,7 @@ def main() -> None:
     ap.add_argument("--compressor", default="squishe")
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--explorer-params", default="{}", help="JSON object passed to the explorer")
+    ap.add_argument("--reward-unit", choices=["px", "m"], default=None, help="reward_unit (default: LearnConfig's)")
     ap.add_argument("--object-noise", type=float, default=None, help="object_noise_std_m (default: LearnConfig's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", action="store_true")
@@ -72,6 +73,8 @@ def main() -> None:
         "compressor": a.compressor,
         "budget": a.budget,
     }
+    if a.reward_unit is not None:
+        base["reward_unit"] = a.reward_unit
     if a.object_noise is not None:
         base["object_noise_std_m"] = a.object_noise
     jobs = [(base | {"task": t}, s) for t in a.tasks.split(",") for s in range(a.first_seed, a.first_seed + a.seeds)]

@@ -12,6 +12,8 @@ metadata:
     app: viewil
 spec:
   rayVersion: "2.61.0"            # must match the ray in the image and on the driver
+  authOptions:
+    mode: token                    # the operator makes the token secret and sets RAY_AUTH_TOKEN on every pod
   # the Ray autoscaler runs beside the head: it adds `sim` pods (up to maxReplicas) while actors wait for CPUs and
   # removes idle ones; a campaign's actor pool grows into the new pods as they join
   enableInTreeAutoscaling: true

@@ -23,6 +23,9 @@ idle_timeout_minutes: 5
 # the same viewil checkout (and so the same plugins) on every node: a trial must run the same code everywhere
 file_mounts:
   /home/ubuntu/viewil: .
+  # Ray 2.61's token authentication: every node gets the launching machine's token (make it first with
+  # `ray get-auth-token --generate`; see cluster/README.md)
+  /home/ubuntu/.ray/auth_token: ~/.ray/auth_token
 rsync_exclude: [runs, .git, "**/__pycache__"]
 
 setup_commands:

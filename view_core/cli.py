@@ -44,6 +44,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         robot=args.robot,
         compressor=args.compressor,
         explorer=args.explorer,
+        reward_unit=args.reward,
         noise_model=args.noise_model,
         noise_std_m=args.noise,
         budget=args.budget,
@@ -118,7 +119,15 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"rollouts in total, in [1, {MAX_BUDGET:,}] (default 100)",
     )
     learn.add_argument("--compressor", default="squishe")
-    learn.add_argument("--explorer", default="view")
+    learn.add_argument(
+        "--explorer", default="viewil", help="viewil (default: viewil's method) or view (VIEW as published), ..."
+    )
+    learn.add_argument(
+        "--reward",
+        choices=["px", "m"],
+        default="px",
+        help="reward in camera pixels (default) or metres, the 3-D object distance of the paper's simulations",
+    )
     learn.add_argument("--robot", default="pybullet-panda")
     learn.add_argument("--residual", default=None, help="residual plugin name (needs --residual-path)")
     learn.add_argument("--residual-path", default=None)

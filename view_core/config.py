@@ -44,7 +44,7 @@ class LearnConfig(BaseModel):
     robot_params: dict[str, Any] = Field(default_factory=dict)
     compressor: str = Field("squishe", min_length=1, max_length=MAX_NAME_CHARS)
     compressor_params: dict[str, Any] = Field(default_factory=dict)
-    explorer: str = Field("view", min_length=1, max_length=MAX_NAME_CHARS)
+    explorer: str = Field("viewil", min_length=1, max_length=MAX_NAME_CHARS)
     explorer_params: dict[str, Any] = Field(default_factory=dict)
     noise_model: Literal["none", "gaussian", "tanh"] = "gaussian"
     noise_std_m: float = Field(

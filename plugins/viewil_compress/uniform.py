@@ -1,8 +1,9 @@
 """Fixed-rate down-sampling: the baseline of the paper's compression ablation (5, 10 and 20 Hz).
 
-It keeps the first sample and then each sample at which the elapsed time reaches the next multiple of the period.
-Unlike SQUISH-E it forces nothing else: neither the last sample nor the contact changes, because losing the grasp
-frame between two ticks is exactly the failure the ablation exhibits (docs/decisions.md#uniform.forces_nothing).
+It keeps the first sample, each sample at which the elapsed time reaches the next multiple of the period, and the
+last sample (the demonstration's end, as the paper's "40 waypoints at 20 Hz" includes). Unlike SQUISH-E it forces
+nothing else, not the contact changes: losing the grasp frame between two ticks is exactly the failure the
+ablation exhibits (docs/decisions.md#uniform.forces_nothing).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ __all__ = ["UniformRate", "uniform_rate"]
 
 
 def uniform_rate(times_s: np.ndarray, *, rate_hz: float) -> np.ndarray:
-    """Indices of the samples on a ``rate_hz`` grid: (K,) int64, strictly increasing, the first sample included.
+    """Indices of the samples on a ``rate_hz`` grid: (K,) int64, strictly increasing, the first and last included.
 
     times_s: (N,) seconds, strictly increasing. A sample "reaches" tick k when its elapsed time is at least
     k / rate_hz minus half the median sample interval, so timestamp jitter of up to a quarter interval neither
@@ -46,6 +47,8 @@ def uniform_rate(times_s: np.ndarray, *, rate_hz: float) -> np.ndarray:
         if elapsed[i] >= tick * period - slack:
             kept.append(i)
             tick = math.floor((elapsed[i] + slack) / period) + 1
+    if kept[-1] != n - 1:
+        kept.append(n - 1)
     return np.asarray(kept, dtype=np.int64)
 
 
@@ -62,7 +65,7 @@ class UniformRateParams(Params):
 
 
 class UniformRate(Compressor):
-    """Keep one sample per 1 / rate_hz seconds, starting with the first (the ablation's fixed-rate prior).
+    """Keep one sample per 1 / rate_hz seconds from the first, and the last (the ablation's fixed-rate prior).
 
     The default, 10 Hz, is the middle of the paper's 5/10/20 Hz sweep (every 2nd frame of a 20 Hz demonstration;
     docs/decisions.md#uniform.rate_hz). Parameters: ``UniformRateParams``.
@@ -72,5 +75,5 @@ class UniformRate(Compressor):
     params: UniformRateParams
 
     def compress(self, trajectory: Trajectory) -> np.ndarray:
-        """(K,) int64 kept sample indices of ``trajectory``, strictly increasing, the first included."""
+        """(K,) int64 kept sample indices of ``trajectory``, strictly increasing, the first and last included."""
         return uniform_rate(trajectory.times_s, rate_hz=self.params.rate_hz)

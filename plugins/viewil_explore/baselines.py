@@ -56,8 +56,8 @@ class UnifiedBO(_OnePlanExplorer):
     """One optimizer over every waypoint after the start at once (dimension 3 (n - 1)): the no-split ablation.
 
     Each row is boxed ``prior +- delta_m`` within the workspace, x0 = the prior; the value is the sum over those
-    rows of minus the object error (``objective="error"``, as the split explorers' task phase) or of the rewards
-    (``"reward"``). Done when one rollout holds the object at row g+1 and has every task row (g+1..n-1) under
+    rows of the rewards (``objective="reward"``, the paper's) or of minus the object errors (``"error"``, as viewil's
+    task phase). Done when one rollout holds the object at row g+1 and has every task row (g+1..n-1) under
     ``freeze_m``: the split explorers' success test, so the comparison is about the search, not the criterion
     (rows before the grasp see a static object, whose error is ~0: the camera's bias cancels).
 
@@ -74,7 +74,7 @@ class UnifiedBO(_OnePlanExplorer):
         ws = problem.workspace
         rows = self._prior[1:]
         boxes = [Box(lower=x - p.delta_m, upper=x + p.delta_m).intersect(ws) for x in rows]
-        # the grasp row searches VIEW's box B (hand point to object estimate, united with the object cube), as the
+        # the grasp row searches VIEW's box B (hand point to object estimate, with any object cube), as the
         # reference code's unified BO did: without the object estimate the baseline would be a straw man
         sub = problem.subtask
         boxes[sub.grasp_index - 1] = grasp_box(

@@ -74,7 +74,9 @@ class CVTGraspSearch(GraspSearch):
     """VIEW's quality-diversity grasp search: high-level CVT regions, low-level local optimisation.
 
     Each ask draws u from ``rng``: with probability p_explore (``explore_probability(alpha, sigma_max)``,
-    sigma_max = max_i |R_i - R_0| / ``reward_scale`` over visited points) the sampler picks an unvisited
+    sigma_max = max_i |R_i - R_0| / ``reward_scale`` over visited points; with ``reward_scale=None`` the paper's
+    sigma, normalised by its own maximum, so sigma_max is 1 once any point changed the reward) the sampler picks an
+    unvisited
     centroid; otherwise a visited point is drawn with ``exploit_weights(gamma, R_i - R_0)`` and a local optimizer
     (``make_optimizer`` on its ``epsilon_m`` box within B, x0 = that point) proposes near it. The local optimizer
     is kept while the draws keep choosing the same centre and replaced when another is drawn. The local optimizer
@@ -96,7 +98,7 @@ class CVTGraspSearch(GraspSearch):
         centroids: np.ndarray | Callable[[], np.ndarray],
         origin_m: np.ndarray,
         origin_reward: float,
-        reward_scale: float,
+        reward_scale: float | None,
         sampler: Sampler,
         make_optimizer: OptimizerFactory,
         rng: np.random.Generator,
@@ -112,7 +114,7 @@ class CVTGraspSearch(GraspSearch):
         self._pool: list[np.ndarray] | None = None
         self._points = [np.asarray(origin_m, dtype=np.float64)]
         self._rewards = [float(origin_reward)]
-        self._scale = float(reward_scale)
+        self._scale = None if reward_scale is None else float(reward_scale)
         self._sampler = sampler
         self._make = make_optimizer
         self._rng = rng
@@ -172,7 +174,9 @@ class CVTGraspSearch(GraspSearch):
         return abs(reward - self._rewards[0]) if self.objective == "variation" else reward
 
     def p_explore(self) -> float:
-        return explore_probability(self.alpha, float(self.variation().max()) / self._scale)
+        top = float(self.variation().max())
+        sigma_max = (1.0 if top > 0 else 0.0) if self._scale is None else top / self._scale
+        return explore_probability(self.alpha, sigma_max)
 
     # ask / tell -----------------------------------------------------------------------------------------------
     def ask(self) -> np.ndarray:

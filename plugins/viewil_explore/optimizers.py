@@ -89,6 +89,9 @@ class BOParams(Params):
     n_warmup: int = Field(2000, ge=1, description="random candidates scored per acquisition optimisation")
     n_lbfgs: int = Field(0, ge=0, description="L-BFGS-B polishing runs per acquisition optimisation")
     gp_restarts: int = Field(0, ge=0, description="extra restarts of the GP's marginal-likelihood fit")
+    noise: float = Field(
+        1e-6, gt=0, description="variance added to the GP's diagonal, in units of the normalised values' variance"
+    )
 
     @field_validator("nu")
     @classmethod
@@ -104,7 +107,7 @@ class BayesianOptimizer(Optimizer):
 
     The GP works in the unit cube of the box's non-degenerate axes (an axis of zero width is held at its value),
     so its length scale is relative to the box whatever the units; the library's GP settings are kept otherwise
-    (alpha 1e-6, normalize_y). Asks go: ``x0`` (when given), then ``n_initial`` uniform points, then the argmax
+    (``noise`` 1e-6 on the diagonal, normalize_y). Asks go: ``x0`` (when given), then ``n_initial`` uniform points, then the argmax
     of the acquisition. A point told twice is registered once (the GP takes values as noise-free up to alpha, and a
     repeated point would only make it ill-conditioned). Same seed and same tells give the same asks.
     Parameters: ``BOParams``.
@@ -140,7 +143,7 @@ class BayesianOptimizer(Optimizer):
                 verbose=0,
             )
             kernel = Matern(nu=p.nu, length_scale=p.length_scale, length_scale_bounds=(1e-2, 1e1))
-            self._bo.set_gp_params(kernel=kernel, n_restarts_optimizer=p.gp_restarts)
+            self._bo.set_gp_params(kernel=kernel, n_restarts_optimizer=p.gp_restarts, alpha=p.noise)
 
     def _to_unit(self, x: np.ndarray) -> np.ndarray:
         lo, hi = self._bounds.lower[self._free], self._bounds.upper[self._free]

@@ -1,16 +1,35 @@
-"""The explorers' parameters, declared once: the split explorers share ``SplitParams``; ``view`` and ``ours-bo`` add
-their grasp search's. The reason behind each default is in docs/decisions.md under the field's name.
+"""The explorers' parameters, declared once.
+
+The defaults are the paper's method (``view``): the split explorers share ``SplitParams``; ``ViewParams`` and
+``SplitBOParams`` add their grasp search's. ``viewil``, the toolkit's own method derived from VIEW, is the same model
+with the switches in ``VIEWIL_DEPARTURES`` turned: ``ViewilParams`` is built from that table, so no default is
+written twice. The reason behind each default is in docs/decisions.md under the field's name; each departure's
+measured effect is in reports/BENCHMARKS.md ("Departures").
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal
+import copy
+from typing import Any, Literal, TypeVar
 
-from pydantic import Field, model_validator
+from pydantic import Field, create_model, model_validator
 
 from view_core.params import Params, plugin_field, plugin_params_field
 
-__all__ = ["SplitParams", "ViewParams", "SplitBOParams", "UnifiedBOParams", "TASK_OPTIMIZER_DEFAULTS"]
+__all__ = [
+    "SplitParams",
+    "ViewParams",
+    "ViewilParams",
+    "SplitBOParams",
+    "UnifiedBOParams",
+    "TASK_OPTIMIZER_DEFAULTS",
+    "VIEWIL_DEPARTURES",
+    "departed",
+]
+
+#: the paper gives no alpha; with its sigma (normalised by the largest variation) p_explore is alpha once any
+#: candidate has changed the reward (docs/decisions.md#view.alpha)
+ALPHA = 0.1
 
 #: parameters used when ``task_optimizer_params`` is None, per optimizer plugin (others get the plugin's defaults)
 TASK_OPTIMIZER_DEFAULTS: dict[str, dict[str, Any]] = {"bo": {"kappa": 1.0}}
@@ -20,7 +39,9 @@ class SplitParams(Params):
     """The grasp/task split and its task phase (decisions: ``split.*``)."""
 
     delta_m: float = Field(0.05, ge=0, description="how far box B extends past hand and object along j-hat, m")
-    object_margin_m: float = Field(0.07, ge=0, description="half-width of the cube around the object estimate in B, m")
+    object_margin_m: float = Field(
+        0.0, ge=0, description="half-width of a cube around the object estimate united into B, m (0: the paper's B)"
+    )
     task_optimizer: str = plugin_field("optimizers", "bo", "the optimizer plugin of each task row")
     task_optimizer_params: dict[str, Any] | None = plugin_params_field(
         "task_optimizer", "its parameters (None: TASK_OPTIMIZER_DEFAULTS)"
@@ -28,12 +49,14 @@ class SplitParams(Params):
     task_delta_m: float = Field(0.3, ge=0, description="half-width of each task row's box around its start, m")
     freeze_m: float = Field(0.025, gt=0, description="a task row freezes under this object error, m")
     task_objective: Literal["error", "reward"] = Field(
-        "error", description="what task optimizers maximise: minus the 3-D object error, or the reward"
+        "reward", description="what task optimizers maximise: the reward, or minus the observed 3-D object error"
     )
-    regrasp_after: int = Field(3, ge=0, description="task rollouts in a row without the object before regrasping")
-    correct_start: bool = Field(True, description="task rows start where the held object lands on the demonstration")
-    object_first: bool = Field(True, description="the grasp search tries the object's grasp estimate first")
-    direct_approach: bool = Field(True, description="approach rows before the grasp are held at the start")
+    regrasp_after: int = Field(
+        0, ge=0, description="task rollouts in a row without the object before regrasping (0: never)"
+    )
+    correct_start: bool = Field(False, description="task rows start where the held object lands on the demonstration")
+    object_first: bool = Field(False, description="the grasp search tries the object's grasp estimate first")
+    direct_approach: bool = Field(False, description="approach rows before the grasp are held at the start")
 
     def task_optimizer_settings(self) -> dict[str, Any]:
         """The task optimizer's parameters, with ``TASK_OPTIMIZER_DEFAULTS`` when none are given."""
@@ -49,13 +72,16 @@ class ViewParams(SplitParams):
     kmeans_n_init: int = Field(1, ge=1, description="k-means restarts")
     sampler: str = plugin_field("samplers", "view", "the high-level sampler plugin")
     sampler_params: dict[str, Any] | None = plugin_params_field("sampler", "its parameters")
-    alpha: float = Field(0.005, ge=0, description="p_explore = clip(alpha / sigma_max, 0, 1)")
+    alpha: float = Field(ALPHA, ge=0, description="p_explore = clip(alpha / sigma_max, 0, 1)")
+    variation_scale: Literal["max", "r0"] = Field(
+        "max", description="sigma_i = |R_i - R_0| over its maximum (the paper's sigma) or over |R_0|"
+    )
     gamma: float = Field(10.0, ge=0, description="softmax sharpness over the visited points' variation")
     epsilon_m: float = Field(0.05, gt=0, description="half-width of the local box around an exploited point, m")
     local_optimizer: str = plugin_field("optimizers", "bo", "the low-level optimizer plugin")
     local_optimizer_params: dict[str, Any] | None = plugin_params_field("local_optimizer", "its parameters")
     local_objective: Literal["variation", "reward"] = Field(
-        "variation", description="what the local optimizer maximises: |R - R_0| or R"
+        "reward", description="what the local optimizer maximises: R or |R - R_0|"
     )
 
     @model_validator(mode="after")
@@ -81,6 +107,47 @@ class UnifiedBOParams(Params):
     )
     delta_m: float = Field(0.3, ge=0, description="half-width of each row's box around the prior, m")
     grasp_delta_m: float = Field(0.05, ge=0, description="box B's extension past hand and object for the grasp row, m")
-    object_margin_m: float = Field(0.07, ge=0, description="half-width of the cube around the object estimate in B, m")
+    object_margin_m: float = Field(
+        0.0, ge=0, description="half-width of a cube around the object estimate united into B, m (0: the paper's B)"
+    )
     freeze_m: float = Field(0.025, gt=0, description="done when every task row's object error is under this, m")
-    objective: Literal["error", "reward"] = Field("error", description="summed minus object error, or reward")
+    objective: Literal["error", "reward"] = Field("reward", description="summed reward, or minus object error")
+
+
+#: viewil's method = the paper's with these values (field -> value); each is one switch of the departures study
+#: (campaigns/departures.toml). ``alpha`` goes with ``variation_scale``: it is a fraction of |R_0| there.
+VIEWIL_DEPARTURES: dict[str, Any] = {
+    "object_first": True,
+    "correct_start": True,
+    "direct_approach": True,
+    "local_objective": "variation",
+    "task_objective": "error",
+    "regrasp_after": 3,
+    "object_margin_m": 0.07,
+    "variation_scale": "r0",
+    "alpha": 0.005,
+}
+
+
+P = TypeVar("P", bound=Params)
+
+
+def departed(model: type[P], values: dict[str, Any], name: str, *, owner: str = "viewil") -> type[P]:
+    """A subclass of ``model`` named ``name`` whose defaults are ``values`` (each field's type, bounds and
+    description kept), so a method derived from another states only what it changes; ``owner`` names it in the
+    docstring.
+    """
+    fields: dict[str, Any] = {}
+    for key, value in values.items():
+        if key not in model.model_fields:
+            raise KeyError(f"departed: {model.__name__} has no field {key!r}")
+        info = copy.copy(model.model_fields[key])
+        info.default = value
+        fields[key] = (info.annotation, info)
+    made: type[P] = create_model(name, __base__=model, __module__=__name__, **fields)
+    made.__doc__ = f"{model.__name__} with {owner}'s defaults: " + ", ".join(f"{k}={v!r}" for k, v in values.items())
+    return made
+
+
+#: the ``viewil`` explorer's parameters: ``ViewParams`` with ``VIEWIL_DEPARTURES`` as defaults
+ViewilParams = departed(ViewParams, VIEWIL_DEPARTURES, "ViewilParams")

@@ -1,4 +1,6 @@
-"""VIEW's explorer (Algorithms 3 and 4) and its "ours-bo" ablation, which differ only in the grasp search."""
+"""VIEW's explorer as published (Algorithms 3 and 4), viewil's method derived from it, and the "ours-bo" ablation,
+which differs only in the grasp search.
+"""
 
 from __future__ import annotations
 
@@ -11,18 +13,19 @@ from view_core.interfaces import ExplorationProblem, Optimizer, Sampler, Seed
 from view_core.model import Box
 from view_core.registry import Registry
 from viewil_explore.grasp import BoxGraspSearch, CVTGraspSearch
-from viewil_explore.params import SplitBOParams, ViewParams
+from viewil_explore.params import SplitBOParams, ViewilParams, ViewParams
 from viewil_explore.regions import cvt_centroids
 from viewil_explore.split import SplitExplorer
 
-__all__ = ["SplitBOExplorer", "ViewExplorer"]
+__all__ = ["SplitBOExplorer", "ViewExplorer", "ViewilExplorer"]
 
 
 class ViewExplorer(SplitExplorer):
-    """VIEW: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
+    """VIEW as published: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
 
-    Parameters: ``ViewParams`` (the split's ``SplitParams`` and the grasp search's own); the reasons behind the
-    defaults are in docs/decisions.md (``view.*``).
+    Parameters: ``ViewParams`` (the split's ``SplitParams`` and the grasp search's own), whose defaults are the
+    paper's (Algorithms 3-4, appendix A; values the paper leaves open and where each comes from:
+    docs/decisions.md, ``view.*`` and ``split.*``).
     """
 
     Params: ClassVar[type[ViewParams]] = ViewParams
@@ -54,7 +57,7 @@ class ViewExplorer(SplitExplorer):
             centroids=lambda: self.centroids,
             origin_m=self._prior[self._g],
             origin_reward=r0,
-            reward_scale=abs(r0) if r0 != 0 else 1.0,
+            reward_scale=None if p.variation_scale == "max" else (abs(r0) if r0 != 0 else 1.0),
             sampler=self.sampler,
             make_optimizer=self._local_optimizer,
             rng=self._rng,
@@ -84,3 +87,13 @@ class SplitBOExplorer(SplitExplorer):
         p = self.params
         opt = self._optimizer(p.grasp_optimizer, dict(p.grasp_optimizer_params or {}), self.box, x0)
         return BoxGraspSearch(optimizer=opt, origin_m=origin, origin_reward=r0)
+
+
+class ViewilExplorer(ViewExplorer):
+    """viewil's method, derived from VIEW: the same explorer with ``VIEWIL_DEPARTURES`` as its defaults.
+
+    Each departure is one parameter, so a campaign can switch any of them back to the paper's value
+    (campaigns/departures.toml measures each one's effect). Parameters: ``ViewilParams``.
+    """
+
+    Params: ClassVar[type[ViewParams]] = ViewilParams

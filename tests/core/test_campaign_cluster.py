@@ -126,6 +126,9 @@ def cluster(tmp_path, monkeypatch):
     old = os.environ.get("PYTHONPATH")
     # the raylets' workers import the fake trial function by module name; they inherit the nodes' environment
     env = {**os.environ, "PYTHONPATH": FAKES_DIR + (os.pathsep + old if old else ""), "OMP_NUM_THREADS": "1"}
+    # Ray 2.61 starts clusters with token authentication: the nodes and the driver share this machine's default
+    # token (~/.ray/auth_token, which a local ray.init() also creates and reads)
+    subprocess.run([RAY, "get-auth-token", "--generate"], env=env, capture_output=True, check=True, timeout=60)
     temp = ray_temp_dir(tmp_path)  # short enough for Ray's unix socket paths
     c = LoopbackCluster(temp, env)
     try:

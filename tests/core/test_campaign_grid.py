@@ -165,7 +165,7 @@ def test_a_pinned_expansion_is_unchanged():
     s = spec(seed_by='seed_by = ["task"]')
     for t in expand_training(s) + expand(s, residual_path="/r.model"):
         h.update(f"{t.key}|{t.seed}|{t.config.digest()}\n".encode())
-    assert h.hexdigest()[:16] == "6a8710b27b3aeb3c"
+    assert h.hexdigest()[:16] == "aa333de24eb802f4"  # LearnConfig.explorer default "viewil" since 2026-12-18
 
 
 def _huge(trials: int, values: int, limit: int | None = None):

@@ -1,6 +1,7 @@
 from pathlib import Path
 
 import pytest
+from viewil_explore.params import VIEWIL_DEPARTURES
 
 from view_core.campaign import count_trials, load_spec, parse_spec
 from view_core.campaign.spec import check_plugins
@@ -177,26 +178,48 @@ def test_shipped_campaigns_validate(path):
 
 
 def test_shipped_campaigns_match_the_paper_studies():
+    def arms(spec):
+        return {
+            name: (
+                v.get("explorer", spec.base.get("explorer")),
+                v.get("reward_unit", spec.base.get("reward_unit", "px")),
+            )
+            for name, v in spec.variants.items()
+        }
+
     noise = load_spec(CAMPAIGNS / "noise.toml")
     assert noise.axes["noise_std_m"] == [0.05, 0.10, 0.15, 0.20, 0.25]
     assert noise.axes["task"] == ["pick", "push", "move"] and noise.campaign.trials == 50
-    assert {v["explorer"] for v in noise.variants.values()} == {"view", "prior"}
+    # the paper arm on the 3-D simulation reward, viewil on its pixel reward
+    assert arms(noise) == {"view": ("view", "m"), "viewil": ("viewil", "px"), "prior": ("prior", "m")}
     comp = load_spec(CAMPAIGNS / "compression.toml")
-    rates = sorted(v["compressor_params"]["rate_hz"] for v in comp.variants.values() if v["compressor"] == "uniform")
-    assert rates == [5.0, 10.0, 20.0] and comp.base["noise_std_m"] == 0.15
+    for arm, unit in (("view", "m"), ("viewil", "px")):
+        rates = sorted(
+            v["compressor_params"]["rate_hz"]
+            for name, v in comp.variants.items()
+            if v["compressor"] == "uniform" and name.endswith(f"-{arm}")
+        )
+        assert rates == [5.0, 10.0, 20.0] and arms(comp)[f"squishe-{arm}"] == (arm, unit)
+    assert comp.base["noise_std_m"] == 0.15
     expl = load_spec(CAMPAIGNS / "exploration.toml")
-    assert {v.get("explorer") for v in expl.variants.values()} == {"view", "unified-bo", "ours-bo"}
-    assert any(v.get("explorer_params", {}).get("sampler") == "uniform" for v in expl.variants.values())
+    assert {e for e, _ in arms(expl).values()} == {"view", "viewil", "unified-bo", "ours-bo"}
+    assert {u for name, (e, u) in arms(expl).items() if e != "viewil"} == {"m"}  # baselines on the paper arm's reward
+    assert expl.variants["uniform-sampler"]["explorer_params"] == {"sampler": "uniform"}
     res = load_spec(CAMPAIGNS / "residual.toml")
     assert res.base["noise_model"] == "tanh" and res.residual is not None and res.residual.train_trials == 50
     assert res.report.compare == ["view", "view-residual"] and res.uses_residual("view-residual")
-    search = load_spec(CAMPAIGNS / "grasp-search.toml")
-    arms = {name: v.get("explorer_params", {}) for name, v in search.variants.items()}
-    assert [n for n, p in arms.items() if p.get("object_first", True)] == ["view"]  # the one reference arm
-    assert {v["explorer"] for v in search.variants.values()} == {"view", "ours-bo"}
-    assert search.campaign.seed == expl.campaign.seed and search.base == expl.base  # the same priors
+    assert res.residual.params == {"lr": 0.1} and res.base["explorer"] == "view"  # the paper appendix's rate
+    res_v = load_spec(CAMPAIGNS / "residual-viewil.toml")
+    assert res_v.base["explorer"] == "viewil" and res_v.campaign.seed == res.campaign.seed  # the same cup positions
+    dep = load_spec(CAMPAIGNS / "departures.toml")
+    assert dep.axes["noise_std_m"] == [0.15, 0.25] and dep.campaign.trials == 50
+    switched = {k for v in dep.variants.values() for k in v.get("explorer_params", {})}
+    assert switched == set(VIEWIL_DEPARTURES)  # every departure has its own arm
+    assert arms(dep)["viewil"] == ("viewil", "px") and arms(dep)["view"] == ("view", "m")
+    obj = load_spec(CAMPAIGNS / "object-noise.toml")
+    assert {0.01, 0.02, 0.03, 0.05} <= set(obj.axes["object_noise_std_m"]) and set(arms(obj)) == {"view", "viewil"}
     quick = load_spec(CAMPAIGNS / "quick.toml")
-    assert count_trials(quick)["main"] == 3 * 2 * 5
+    assert count_trials(quick)["main"] == 3 * 2 * 5 and quick.base["explorer"] == "viewil"
     whirl = load_spec(CAMPAIGNS / "whirl.toml")
     params = whirl.variants["whirl"]["explorer_params"]
     assert params["latent_dim"] == 4 and params["batch_size"] == 30 and whirl.base["budget"] == 100

@@ -182,7 +182,11 @@ def test_create_is_typed_by_group_and_validates_nested_plugins():
 def test_schema_lists_parameters_with_defaults_and_descriptions():
     schema = Registry().schema("explorers", "view")
     alpha = schema["properties"]["alpha"]
-    assert alpha["default"] == 0.005 and "p_explore" in alpha["description"]
+    assert alpha["default"] == 0.1 and "p_explore" in alpha["description"]
+    # viewil's schema is the same model with its departures as defaults, descriptions kept
+    viewil = Registry().schema("explorers", "viewil")["properties"]
+    assert viewil["alpha"]["default"] == 0.005 and viewil["alpha"]["description"] == alpha["description"]
+    assert viewil["object_first"]["default"] is True and schema["properties"]["object_first"]["default"] is False
     assert schema["properties"]["sampler"]["plugin_group"] == "samplers"
     assert Registry().schema("explorers", "prior") == {
         "additionalProperties": False,

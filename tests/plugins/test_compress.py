@@ -289,28 +289,29 @@ def test_uniform_at_the_recording_rate_keeps_all() -> None:
     assert UniformRate(rate_hz=20.0).compress(traj(p)).tolist() == list(range(40))
 
 
-def test_uniform_5hz_keeps_every_fourth_and_not_the_end_or_contacts() -> None:
+def test_uniform_5hz_keeps_every_fourth_and_the_end_but_not_contacts() -> None:
     p = np.zeros((40, 3))
     contact = np.zeros(40, bool)
     contact[9:19] = True
     kept = UniformRate(rate_hz=5.0).compress(traj(p, contact)).tolist()
-    assert kept == list(range(0, 40, 4))  # 0 .. 36: the last sample (39) and the grasp frame (9) are not forced
+    assert kept == [*range(0, 40, 4), 39]  # the last sample is kept; the grasp frame (9) is not forced
 
 
 def test_uniform_10hz_default() -> None:
-    assert UniformRate().compress(traj(np.zeros((40, 3)))).tolist() == list(range(0, 40, 2))
+    assert UniformRate().compress(traj(np.zeros((40, 3)))).tolist() == [*range(0, 40, 2), 39]
+    assert UniformRate().compress(traj(np.zeros((41, 3)))).tolist() == list(range(0, 41, 2))  # 40 is a tick
 
 
 def test_uniform_is_robust_to_jitter() -> None:
     rng = np.random.default_rng(9)
     t = np.arange(200) / HZ + rng.uniform(-0.012, 0.012, 200)  # under a quarter of the 50 ms interval
-    assert uniform_rate(t, rate_hz=5.0).tolist() == list(range(0, 200, 4))
+    assert uniform_rate(t, rate_hz=5.0).tolist() == [*range(0, 200, 4), 199]
     assert uniform_rate(t, rate_hz=20.0).tolist() == list(range(200))
 
 
 def test_uniform_skips_ticks_in_a_gap() -> None:
     t = np.concatenate([np.arange(10) / HZ, 2.0 + np.arange(10) / HZ])  # a 1.55 s gap after sample 9
-    assert uniform_rate(t, rate_hz=5.0).tolist() == [0, 4, 8, 10, 14, 18]
+    assert uniform_rate(t, rate_hz=5.0).tolist() == [0, 4, 8, 10, 14, 18, 19]
 
 
 def test_uniform_tiny_and_bad_inputs() -> None:

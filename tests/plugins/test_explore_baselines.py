@@ -61,7 +61,7 @@ def test_unified_bo_searches_every_row_after_the_start_at_once(objective):
                 problem.subtask.prior.hand.positions_m[g],
                 problem.subtask.object_grasp_m,
                 delta_m=0.05,
-                object_margin_m=0.07,
+                object_margin_m=0.0,  # the paper's B: no cube around the object estimate by default
                 workspace=WORKSPACE,
             )
         assert np.allclose(bounds.lower[3 * (r - 1) : 3 * r], want.lower)
@@ -87,13 +87,14 @@ def test_unified_bo_is_done_only_when_holding_and_every_task_row_is_close():
     out = run(ex, world, budget=15)
     for plan in out["plans"][:-1] if ex.done else out["plans"]:
         fb = world.feedback(plan)
-        assert not (fb.holding[2] and np.all(fb.object_error_m[2:] < ex.freeze_m))
+        assert not (fb.holding[2] and np.all(fb.object_error_m[2:] < ex.params.freeze_m))
 
 
-def test_ours_bo_grasp_starts_at_the_object_grasp_estimate_by_default():
+def test_ours_bo_grasp_starts_at_the_object_grasp_estimate_with_object_first():
     world, problem = setup()
     reg = RecordingRegistry({("optimizers", "rec"): Recorder})
-    ex = reg.create("explorers", "ours-bo", problem, registry=reg, seed=0, grasp_optimizer="rec")
+    # object_first is one of viewil's departures (the paper's default, off, is the next test)
+    ex = reg.create("explorers", "ours-bo", problem, registry=reg, seed=0, grasp_optimizer="rec", object_first=True)
     first = ex.ask()
     ex.tell(world.feedback(first))
     plan = ex.ask()
@@ -109,7 +110,8 @@ def test_ours_bo_grasp_starts_at_the_object_grasp_estimate_by_default():
 def test_ours_bo_grasp_is_one_optimizer_over_the_box_from_the_prior_grasp():
     world, problem = setup()
     reg = RecordingRegistry({("optimizers", "rec"): Recorder})
-    ex = reg.create("explorers", "ours-bo", problem, registry=reg, seed=0, grasp_optimizer="rec", object_first=False)
+    ex = reg.create("explorers", "ours-bo", problem, registry=reg, seed=0, grasp_optimizer="rec")
+    assert ex.first_probe is None  # the paper's default: no object-first probe
     first = ex.ask()
     fb = world.feedback(first)
     ex.tell(fb)

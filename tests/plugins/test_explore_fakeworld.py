@@ -33,25 +33,27 @@ def to_grasp(outs):
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["pick", "move"])
 def test_view_solves_the_fake_world_and_beats_random_search_to_the_grasp(task):
-    # the search itself, without the object-first probe (which would find most grasps before the search runs)
+    # the search itself, without the object-first probe (which would find most grasps before the search runs):
+    # object_first=False is the paper's default too, stated because it is the point of this comparison
     view = [trial(task, s, object_first=False) for s in SEEDS]
     done = [o["asks"] for o in view if o["done"]]
-    assert len(done) >= 8  # measured: pick 10/10, move 10/10
-    assert np.median(done) < 60  # measured: pick 49.5, move 42
+    assert len(done) >= 8  # measured (paper's defaults): pick 9/10, move 9/10
+    assert np.median(done) < 60  # measured: pick 14, move 23
     # random search over the same box B with the same split and task phase (ours-bo with "random")
     rand = [trial(task, s, "ours-bo", grasp_optimizer="random", object_first=False) for s in SEEDS]
-    assert to_grasp(view) < to_grasp(rand)  # measured medians: pick 39 vs 51, move 32 vs 35
+    assert to_grasp(view) < to_grasp(rand)  # measured medians: pick 3.5 vs 19.5, move 16 vs 19.5
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["pick", "move"])
-def test_defaults_probe_the_object_first_and_solve_in_a_few_rollouts(task):
-    outs = [trial(task, s) for s in SEEDS]
+def test_viewil_defaults_probe_the_object_first_and_solve_in_a_few_rollouts(task):
+    # viewil's departures (object-first probe, corrected task starts, ...); view's are the paper's
+    outs = [trial(task, s, "viewil") for s in SEEDS]
     done = [o["asks"] for o in outs if o["done"]]
     assert len(done) >= 9, done
     # rollout 1 replays the prior, rollout 2 is the object's grasp estimate (1 cm off on this fake world)
     # measured: pick grasps at 2 in 5/10 (median 3.5 rollouts in all), move in 6/10 (median 3)
     assert sum(o["grasp_at"] == 2 for o in outs) >= 4, [o["grasp_at"] for o in outs]
     assert np.median(done) <= 6, done
-    search_only = [trial(task, s, object_first=False) for s in SEEDS[:4]]  # measured medians: 33.5, 21.5
+    search_only = [trial(task, s, "viewil", object_first=False) for s in SEEDS[:4]]  # measured medians: 33.5, 21.5
     assert np.median(done) < np.median([o["asks"] for o in search_only])

@@ -161,3 +161,25 @@ def test_optimizers_are_registered_by_name():
     reg = Registry()
     assert isinstance(reg.create("optimizers", "bo", BOX, seed=0, x0=BOX.lower, kappa=1.0), BayesianOptimizer)
     assert isinstance(reg.create("optimizers", "random", BOX, seed=0), RandomSearch)
+
+
+# the noise-free GP chases the noise down to its shortest length scale, and sklearn says so
+@pytest.mark.filterwarnings("ignore:The optimal value found:sklearn.exceptions.ConvergenceWarning")
+def test_bo_noise_lets_the_gp_average_noisy_values_instead_of_interpolating_them():
+    box = Box(lower=np.zeros(1), upper=np.ones(1))
+    xs = np.linspace(0.0, 1.0, 12)
+    noisy = np.where(np.arange(12) % 2 == 0, 1.0, -1.0)  # a flat function seen through +-1 noise
+
+    def fitted(**params):
+        opt = BayesianOptimizer(box, seed=0, n_initial=0, x0=np.array([0.5]), **params)
+        for x, v in zip(xs, noisy, strict=True):
+            opt._tell(np.array([x]), float(v))  # registered as if asked and told
+        gp = opt._bo._gp
+        gp.fit(opt._bo.space.params, opt._bo.space.target)
+        return gp.predict(xs.reshape(-1, 1))
+
+    exact, smooth = fitted(), fitted(noise=1.0)
+    assert np.allclose(exact, noisy, atol=1e-3)  # the default interpolates every told value
+    assert np.max(np.abs(smooth)) < 0.5  # with noise the posterior mean stays near the flat truth
+    with pytest.raises(ConfigError, match="noise"):
+        BayesianOptimizer(box, seed=0, noise=0.0)

@@ -3,14 +3,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptimizer, run
+from viewil_explore.grasp import CVTGraspSearch
 from viewil_explore.optimizers import BayesianOptimizer
+from viewil_explore.params import VIEWIL_DEPARTURES
+from viewil_explore.regions import grasp_box
 from viewil_explore.samplers import UniformSampler, ViewSampler
 from viewil_explore.split import SplitExplorer
-from viewil_explore.view import SplitBOExplorer, ViewExplorer
+from viewil_explore.view import SplitBOExplorer, ViewExplorer, ViewilExplorer
 
 from view_core.errors import AskTellOrderError, ConfigError
 from view_core.interfaces import ExplorationProblem
-from view_core.model import Feedback, Plan, Trajectory
+from view_core.model import Box, Feedback, Plan, Trajectory
 from view_core.registry import Registry
 
 CUP = np.array([0.45, 0.05, 0.675])
@@ -260,10 +263,11 @@ def test_a_grasp_that_keeps_dropping_the_object_is_rejected():
 def test_task_rows_start_where_the_held_object_missed_undone():
     # pick: the grasp-success rollout carried the object to the noisy lift point; the lift row's optimizer must
     # start at prior - (object - demonstrated object), which in this rigid fake world lands on the demonstration
+    # (correct_start is one of viewil's departures, off in the paper's view: switched on here)
     world = FakeWorld(task="pick", cup_m=CUP, goal_m=CUP + [0, 0, 0.15])
     problem = world.problem(noise_m=0.08, object_noise_m=0.0, rng=np.random.default_rng(3))
     reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
-    ex = view(problem, registry=reg, task_optimizer="probe")
+    ex = view(problem, registry=reg, task_optimizer="probe", correct_start=True)
     out = run(ex, world, budget=60)
     assert out["grasp_at"] is not None
     g = problem.subtask.grasp_index
@@ -281,7 +285,7 @@ def test_task_rows_start_where_the_held_object_missed_undone():
 def test_task_rows_start_where_the_held_object_lands_on_the_demonstration():
     world, problem = setup(task="move", noise=0.1, seed=2, object_noise=0.0)
     reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
-    ex = view(problem, registry=reg, task_optimizer="probe")
+    ex = view(problem, registry=reg, task_optimizer="probe", correct_start=True)  # viewil's departure, switched on
     g = problem.subtask.grasp_index
     grasp_fb = None
     while ex.phase == "grasp":
@@ -321,7 +325,18 @@ def test_without_correct_start_task_rows_start_at_the_prior():
 
 def test_the_cvt_is_computed_only_when_the_search_first_explores():
     world, problem = setup(task="pick", noise=0.1, seed=0)
+    # the paper's defaults: nothing to exploit after the prior replay (p_explore 1), so the first grasp ask explores
     ex = view(problem)
+    ex.tell(world.feedback(ex.ask()))  # the prior replay
+    assert ex.grasp_search is not None and "centroids" not in vars(ex)
+    ex.ask()
+    assert ex.grasp_search.last_mode == "explore" and "centroids" in vars(ex)
+    # a prior that works needs no grasp search, and never computes the regions
+    world0, problem0 = setup(task="pick", noise=0.0, object_noise=0.0)
+    ex0 = view(problem0)
+    assert run(ex0, world0)["asks"] == 1 and ex0.done and "centroids" not in vars(ex0)
+    # with viewil's object-first probe the probe comes first: no region needed until the search explores
+    ex = view(problem, object_first=True)
     ex.tell(world.feedback(ex.ask()))  # the prior replay
     plan = ex.ask()  # the object-first probe: no region needed yet
     assert "centroids" not in vars(ex) and np.allclose(plan.positions_m[1], ex.first_probe)
@@ -343,7 +358,7 @@ def test_the_cvt_is_computed_only_when_the_search_first_explores():
     assert np.array_equal(again.centroids, ex.centroids)
 
 
-def test_approach_rows_before_the_grasp_are_held_at_the_start():
+def test_approach_rows_before_the_grasp_are_held_at_the_start_with_direct_approach():
     _, problem = setup(task="pick", noise=0.1, seed=0)
     g = problem.subtask.grasp_index
     # give the prior an approach point between the start and the grasp (as SQUISH-E keeps under the tanh field)
@@ -362,8 +377,126 @@ def test_approach_rows_before_the_grasp_are_held_at_the_start():
     track = replace(track, pixels=pixels)
     sub = replace(problem.subtask, prior=replace(problem.subtask.prior, hand=traj, obj=track), grasp_index=g + 1)
     prob = ExplorationProblem(subtask=sub, workspace=problem.workspace, reward_unit=problem.reward_unit)
-    direct = view(prob).ask()
+    # direct_approach is one of viewil's departures, off in the paper's view: switched on here
+    direct = view(prob, direct_approach=True).ask()
     assert np.allclose(direct.positions_m[g], direct.positions_m[0])  # the approach row sits at the start
     assert np.allclose(direct.positions_m[g + 1], prob.workspace.clip(pos[g + 1]))  # the grasp is the prior's
-    kept = view(prob, direct_approach=False).ask()
+    kept = view(prob).ask()  # the default keeps the approach row as extracted
     assert np.allclose(kept.positions_m[g], prob.workspace.clip(pos[g]))
+
+
+def approach_world(noise=0.1, seed=0):
+    """The pick fake world with an approach point 8 cm above the cup between the start and the grasp (row 1)."""
+    world = FakeWorld(task="pick", cup_m=CUP, goal_m=CUP + [0, 0, 0.15])
+    world.true_m = np.insert(world.true_m, 1, CUP + [0.0, 0.0, 0.08], axis=0)
+    world.gripper = np.array([0.0, 0.0, 1.0, 1.0])
+    world.grasp_index = 2
+    world.demo_obj_m, _ = world.simulate(world.true_m, world.gripper)
+    return world, world.problem(noise_m=noise, object_noise_m=0.01, rng=np.random.default_rng(seed))
+
+
+def test_view_rolls_out_the_papers_grasp_plans_and_viewil_departs_from_them():
+    world, problem = approach_world()
+    sub, g = problem.subtask, problem.subtask.grasp_index
+    assert g == 2
+    prior = WORKSPACE.clip(sub.prior.hand.positions_m)
+
+    def box_b(margin_m):
+        return grasp_box(
+            sub.prior.hand.positions_m[g],
+            sub.object_grasp_m,
+            delta_m=0.05,
+            object_margin_m=margin_m,
+            workspace=WORKSPACE,
+        )
+
+    reg = Registry()
+    paper = reg.create("explorers", "view", problem, registry=reg, seed=0, **FAST)
+    ours = reg.create("explorers", "viewil", problem, registry=reg, seed=0, **FAST)
+    assert type(paper) is ViewExplorer and type(ours) is ViewilExplorer
+    # B: the paper's is the hand-object diagonal alone; viewil's unites the 7 cm cube around the object estimate
+    for ex, margin_m in ((paper, 0.0), (ours, VIEWIL_DEPARTURES["object_margin_m"])):
+        want = box_b(margin_m)
+        assert np.array_equal(ex.box.lower, want.lower) and np.array_equal(ex.box.upper, want.upper)
+    assert np.all(ours.box.lower <= paper.box.lower) and np.all(ours.box.upper >= paper.box.upper)
+    assert not np.array_equal(ours.box.lower, paper.box.lower) or not np.array_equal(ours.box.upper, paper.box.upper)
+    # the approach row: replayed as extracted by view, held at the start by viewil, in every grasp-phase plan
+    for ex, approach in ((paper, prior[1:g]), (ours, prior[[0]])):
+        checked = 0
+        while ex.phase == "grasp" and not ex.done and checked < 6:
+            plan = ex.ask()
+            assert np.array_equal(plan.positions_m[0], prior[0]) and np.allclose(plan.positions_m[1:g], approach)
+            assert np.allclose(plan.gripper[: g + 1], [0.0, 0.0, 1.0])
+            ex.tell(world.feedback(plan))
+            checked += 1
+        assert checked >= 2, type(ex).__name__  # the prior replay and at least one grasp-search plan
+    assert not np.allclose(prior[1], prior[0])  # so the two explorers' approach rows really differ
+
+
+R0 = -0.2  # the prior grasp's reward in the p_explore tests
+
+
+def p_explore_after(rewards, *, reward_scale, alpha):
+    """p_explore of a CVT search from R_0 = R0 once centroids with these rewards have been visited."""
+    box = Box(lower=np.array([0.3, -0.1, 0.63]), upper=np.array([0.6, 0.2, 0.8]))
+    s = CVTGraspSearch(
+        box=box,
+        centroids=np.random.default_rng(0).uniform(box.lower, box.upper, size=(len(rewards) + 1, 3)),
+        origin_m=np.array([0.35, 0.15, 0.7]),
+        origin_reward=R0,
+        reward_scale=reward_scale,
+        sampler=UniformSampler(seed=0),
+        make_optimizer=lambda bounds, x0: ScriptedOptimizer(bounds, seed=0, x0=x0),
+        rng=np.random.default_rng(0),
+        alpha=alpha,
+        gamma=10.0,
+        epsilon_m=0.05,
+    )
+    for r in rewards:
+        s.alpha = 1e9  # explore: visit the next centroid
+        s.ask()
+        assert s.last_mode == "explore"
+        s.tell(r)
+    s.alpha = alpha
+    assert s.visited_rewards.tolist() == [R0, *rewards]
+    return s.p_explore()
+
+
+@pytest.mark.parametrize("alpha", [0.1, 0.005, 3.0])
+def test_p_explore_is_the_papers_rule_with_sigma_normalised_by_its_max(alpha):
+    # reward_scale=None: sigma_i = |R_i - R_0| / max_j |R_j - R_0|, so sigma_max is 0 or 1
+    assert p_explore_after([], reward_scale=None, alpha=alpha) == 1.0  # nothing visited but R_0
+    assert p_explore_after([R0, R0, R0], reward_scale=None, alpha=alpha) == 1.0  # no variation: nothing to exploit
+    for d in (1e-9, -1e-3, 0.05, -5.0):  # any change, however small or large, makes sigma_max 1
+        assert p_explore_after([R0, R0 + d], reward_scale=None, alpha=alpha) == min(alpha, 1.0), d
+
+
+def test_p_explore_with_viewils_r0_scale_is_alpha_over_the_relative_variation():
+    alpha = VIEWIL_DEPARTURES["alpha"]
+    assert p_explore_after([R0, R0], reward_scale=abs(R0), alpha=alpha) == 1.0
+    for rewards in ([R0 - 0.01, R0 + 0.05], [R0 + 1e-5], [R0, R0 - 0.002], [R0 + 0.4]):
+        top = max(abs(r - R0) for r in rewards)
+        want = float(np.clip(alpha * abs(R0) / top, 0.0, 1.0))
+        assert p_explore_after(rewards, reward_scale=abs(R0), alpha=alpha) == pytest.approx(want), rewards
+    # the cases above include both a clipped (1) and an unclipped p_explore
+    assert p_explore_after([R0 + 1e-5], reward_scale=abs(R0), alpha=alpha) == 1.0
+    assert p_explore_after([R0 + 0.4], reward_scale=abs(R0), alpha=alpha) == pytest.approx(0.0025)
+
+
+def test_the_explorers_pass_their_variation_scale_to_the_grasp_search():
+    # view: the paper's sigma (p_explore alpha once a reward changed); viewil: sigma over |R_0|
+    world, problem = setup()
+    for name in ("view", "viewil"):
+        reg = Registry()
+        ex = reg.create("explorers", name, problem, registry=reg, seed=0, object_first=False, **FAST)
+        ex.tell(world.feedback(ex.ask()))
+        varied = False
+        while ex.phase == "grasp" and not varied and ex.rollouts < 40:
+            ex.tell(world.feedback(ex.ask()))
+            r = ex.grasp_search.visited_rewards
+            top = float(np.max(np.abs(r - r[0])))
+            varied = top > 0
+        assert varied, name  # a visited point changed the reward, so the two rules differ
+        p = ex.params
+        want = p.alpha if name == "view" else float(np.clip(p.alpha * abs(r[0]) / top, 0.0, 1.0))
+        assert ex.grasp_search.p_explore() == pytest.approx(min(want, 1.0)), name

@@ -3,6 +3,8 @@
 - ``write_report(db_path, out_dir)`` -> ``ReportFiles``: everything, for every campaign in the database.
 - ``load_campaigns(db_path)`` -> ``CampaignData`` (spec, rows, ``CellSummary`` per cell).
 - ``stats``: ``wilson``, ``mean_sem``, ``summarize``, ``percent_change``, ``learning_curve``.
+- ``claims``: ``claim_rows`` / ``claims_markdown``: the paper's claims, each decided by a fixed rule, for the paper's
+  VIEW arm and viewil's (``python -m view_core.report.claims DB`` prints the table).
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from view_core.report.data import CampaignData, load_campaigns
 from view_core.report.stats import CellSummary, learning_curve, mean_sem, percent_change, summarize, wilson
@@ -17,7 +20,10 @@ from view_core.report.stats import CellSummary, learning_curve, mean_sem, percen
 __all__ = [
     "CampaignData",
     "CellSummary",
+    "ClaimRow",
     "ReportFiles",
+    "claim_rows",
+    "claims_markdown",
     "learning_curve",
     "load_campaigns",
     "mean_sem",
@@ -26,6 +32,18 @@ __all__ = [
     "wilson",
     "write_report",
 ]
+
+
+_CLAIMS = ("ClaimRow", "claim_rows", "claims_markdown")
+
+
+def __getattr__(name: str) -> Any:
+    # lazily, so that ``python -m view_core.report.claims`` does not find its module already imported
+    if name in _CLAIMS:
+        from view_core.report import claims
+
+        return getattr(claims, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)

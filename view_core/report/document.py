@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from view_core.campaign.grid import TRAIN, format_value
+from view_core.report.claims import claims_table, has_paper_campaigns
 from view_core.report.data import CampaignData
 from view_core.report.stats import CellSummary, percent_change
 
@@ -214,6 +215,21 @@ def _environment(datas: list[CampaignData]) -> list[Block]:
     return blocks
 
 
+def _claims_blocks(datas: list[CampaignData]) -> list[Block]:
+    """The "Paper claims" section, when the database holds a paper-study campaign."""
+    if not has_paper_campaigns(datas):
+        return []
+    headers, rows = claims_table(datas)
+    note = (
+        "Each claim's rule is fixed in `view_core/report/claims.py`, not tuned to results; intervals are 95% "
+        "(Wilson for a success rate, Newcombe's hybrid score for a difference of rates, Welch with the normal "
+        "approximation for a difference of mean rollouts, a seeded percentile bootstrap for a percent change). "
+        "Paper arm: the `view*` variants; viewil: the `viewil*` variants; 'not measured': the campaign or variant "
+        "is not in this database (or has too few trials for an interval)."
+    )
+    return [Block("h2", "Paper claims"), Block("table", headers=headers, rows=rows), Block("p", note)]
+
+
 def build_blocks(
     datas: list[CampaignData], figures: dict[str, dict[str, list[Path]]], *, db_path: Path, out: Path
 ) -> list[Block]:
@@ -231,6 +247,7 @@ def build_blocks(
             ),
         ),
     ]
+    blocks += _claims_blocks(datas)
     for data in datas:
         blocks += _campaign_blocks(data, figures.get(data.name, {}), out)
     return blocks + _environment(datas)

@@ -1,0 +1,94 @@
+"""The explorers' defaults: ``view`` is VIEW as published, ``viewil`` is it with ``VIEWIL_DEPARTURES`` turned."""
+
+import numpy as np
+import pytest
+from explore_fakes import FakeWorld
+from pydantic import ValidationError
+from viewil_explore.params import (
+    VIEWIL_DEPARTURES,
+    SplitBOParams,
+    SplitParams,
+    UnifiedBOParams,
+    ViewilParams,
+    ViewParams,
+    departed,
+)
+from viewil_explore.view import ViewExplorer, ViewilExplorer
+
+from view_core.errors import ConfigError
+from view_core.registry import Registry
+
+#: the paper's values (section 4.3, Algorithms 3-4), written out here on purpose: the test is that the code says so
+PAPER = {
+    "object_first": False,
+    "correct_start": False,
+    "direct_approach": False,
+    "local_objective": "reward",
+    "task_objective": "reward",
+    "regrasp_after": 0,
+    "object_margin_m": 0.0,
+    "variation_scale": "max",
+    "alpha": 0.1,
+}
+
+
+def problem():
+    cup = np.array([0.45, 0.05, 0.675])
+    world = FakeWorld(task="move", cup_m=cup, goal_m=cup + [0.0, 0.2, 0.0])
+    return world.problem(noise_m=0.1, object_noise_m=0.01, rng=np.random.default_rng(0))
+
+
+def test_view_defaults_are_the_papers():
+    assert {k: ViewParams.model_fields[k].default for k in PAPER} == PAPER
+    assert ViewExplorer.Params is ViewParams
+    reg = Registry()
+    ex = reg.create("explorers", "view", problem(), registry=reg, seed=0)
+    assert type(ex) is ViewExplorer and {k: getattr(ex.params, k) for k in PAPER} == PAPER
+    # the other explorers that share the split or box B take the paper's values too
+    split_fields = set(PAPER) & set(SplitParams.model_fields)
+    assert {k: SplitBOParams.model_fields[k].default for k in split_fields} == {k: PAPER[k] for k in split_fields}
+    assert UnifiedBOParams.model_fields["object_margin_m"].default == 0.0
+    assert UnifiedBOParams.model_fields["objective"].default == "reward"
+
+
+def test_viewil_defaults_are_views_with_the_departures_field_by_field():
+    assert ViewilExplorer.Params is ViewilParams and issubclass(ViewilParams, ViewParams)
+    assert set(ViewilParams.model_fields) == set(ViewParams.model_fields)
+    assert set(VIEWIL_DEPARTURES) <= set(PAPER)  # every departure is from a value of the paper's listed above
+    for name, info in ViewParams.model_fields.items():
+        want = VIEWIL_DEPARTURES.get(name, info.default)
+        assert ViewilParams.model_fields[name].default == want, name
+    for name, value in VIEWIL_DEPARTURES.items():
+        assert value != ViewParams.model_fields[name].default, name  # each entry really departs
+    assert ViewilParams().model_dump() == ViewParams(**VIEWIL_DEPARTURES).model_dump()
+    reg = Registry()
+    ex = reg.create("explorers", "viewil", problem(), registry=reg, seed=0)
+    assert type(ex) is ViewilExplorer and ex.params.model_dump() == ViewilParams().model_dump()
+
+
+def test_departed_keeps_each_fields_description_and_bounds():
+    for name in VIEWIL_DEPARTURES:
+        base, made = ViewParams.model_fields[name], ViewilParams.model_fields[name]
+        assert made.description == base.description and made.description, name
+        assert made.annotation == base.annotation and made.metadata == base.metadata, name
+    with pytest.raises(ValidationError, match="alpha"):
+        ViewilParams(alpha=-1)
+    with pytest.raises(ValidationError, match="regrasp_after"):
+        ViewilParams(regrasp_after=-1)
+    with pytest.raises(ValidationError, match="variation_scale"):
+        ViewilParams(variation_scale="pixels")
+    with pytest.raises(ValidationError, match=r"n_samples \(10\) must be >= n_regions \(20\)"):
+        ViewilParams(n_regions=20, n_samples=10)  # the base model's validators are kept too
+    with pytest.raises(ConfigError, match=r"ViewilExplorer\.alpha: Input should be greater than or equal to 0"):
+        ViewilExplorer(problem(), registry=Registry(), seed=0, alpha=-1)
+    # the base model is left as it was
+    assert ViewParams.model_fields["alpha"].default == PAPER["alpha"]
+
+
+def test_departed_refuses_an_unknown_field():
+    with pytest.raises(KeyError, match="departed: ViewParams has no field 'alhpa'"):
+        departed(ViewParams, {"alhpa": 0.5}, "Typo")
+    made = departed(SplitParams, {"freeze_m": 0.01}, "Tight")
+    assert made.__name__ == "Tight" and made().freeze_m == 0.01 and made().delta_m == SplitParams().delta_m
+    with pytest.raises(ValidationError, match="freeze_m"):
+        made(freeze_m=0.0)  # gt=0 kept
