@@ -4,7 +4,9 @@ drawn on the video.
 ``add_parser(sub)`` adds the ``prior`` command to the main parser's subparsers. ``--overlay OUT.mp4`` writes the
 recording's colour frames with the hand box, the anchor boxes (contact frames), the tagged object's box and track
 and the compressed waypoints drawn on them, encoded with PyAV (``pip install 'viewil[vision]'``), drawn with OpenCV;
-both are imported only when an overlay is asked for.
+both are imported only when an overlay is asked for. ``--hand-detector-params JSON`` passes the hand detector's
+parameters (a JSON object, e.g. the ``mediapipe`` detector's ``model_path``), validated through the registry before
+the recording is read.
 """
 
 from __future__ import annotations
@@ -158,11 +160,34 @@ def _print(res: PriorExtraction) -> None:
         w(f"  {i:5d} {float(t):7.3f}  ({uv[0]:7.1f}, {uv[1]:7.1f})  {_fmt(p)}{flag}\n")
 
 
+def _plugin_params(option: str, text: str | None) -> dict[str, Any]:
+    """The JSON object given to ``option`` as a dict ({} when not given); ConfigError naming the option otherwise."""
+    if text is None:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{option}: not JSON ({exc}): {text!r}", key=option) from exc
+    if not isinstance(value, dict):
+        raise ConfigError(f"{option}: expected a JSON object of parameters, got {text!r}", key=option)
+    return value
+
+
 def _cmd_extract(args: argparse.Namespace) -> int:
     from view_core.prior_extract import extract_prior
+    from view_core.registry import Registry
 
+    registry = Registry()
+    hand_params = _plugin_params("--hand-detector-params", args.hand_detector_params)
+    # checked before the recording is read, so a bad parameter fails at once, naming the plugin and the field
+    registry.validate("hand_detectors", args.hand_detector, hand_params, where="--hand-detector-params")
     res = extract_prior(
-        args.dir, hand_detector=args.hand_detector, object_detector=args.object_detector, compressor=args.compressor
+        args.dir,
+        hand_detector=args.hand_detector,
+        object_detector=args.object_detector,
+        compressor=args.compressor,
+        hand_params=hand_params,
+        registry=registry,
     )
     _print(res)
     if args.overlay is not None:
@@ -189,6 +214,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     ext.add_argument("dir", metavar="DIR", help="the recording folder (recording.json, color/, depth/)")
     ext.add_argument("--hand-detector", default="marker", help="hand detector plugin (default marker)")
+    ext.add_argument(
+        "--hand-detector-params",
+        metavar="JSON",
+        default=None,
+        help='the hand detector\'s parameters as a JSON object, e.g. \'{"model_path": "hand_landmarker.task"}\' '
+        "(viewil plugins list --json shows each plugin's)",
+    )
     ext.add_argument("--object-detector", default="color", help="object detector plugin (default color)")
     ext.add_argument("--compressor", default="squishe", help="compressor plugin for the waypoints (default squishe)")
     ext.add_argument("--json", action="store_true", help="end with one JSON line: tag, waypoints, object_track")

@@ -44,6 +44,7 @@ INSTALL_HINTS = {
     "rtde_receive": "viewil[ur]",
     "pyrealsense2": "viewil[realsense]",
     "cv2": "viewil[vision]",
+    "mediapipe": "viewil[mediapipe]",
 }
 
 

@@ -107,9 +107,10 @@ class BayesianOptimizer(Optimizer):
 
     The GP works in the unit cube of the box's non-degenerate axes (an axis of zero width is held at its value),
     so its length scale is relative to the box whatever the units; the library's GP settings are kept otherwise
-    (``noise`` 1e-6 on the diagonal, normalize_y). Asks go: ``x0`` (when given), then ``n_initial`` uniform points, then the argmax
-    of the acquisition. A point told twice is registered once (the GP takes values as noise-free up to alpha, and a
-    repeated point would only make it ill-conditioned). Same seed and same tells give the same asks.
+    (normalize_y; ``noise``, 1e-6 by default, on the diagonal). Asks go: ``x0`` (when given), then ``n_initial``
+    uniform points, then the argmax of the acquisition. A point told twice is registered once (the GP takes values
+    as noise-free up to ``noise``, and a repeated point would only make it ill-conditioned). Same seed and same
+    tells give the same asks.
     Parameters: ``BOParams``.
     """
 

@@ -1,5 +1,8 @@
 """Every registered plugin, built-in or installed, passes its group's conformance checker (view_core.testing)."""
 
+import importlib.util
+from pathlib import Path
+
 import pytest
 
 from view_core.interfaces import GROUPS
@@ -7,6 +10,16 @@ from view_core.registry import Registry
 from view_core.testing import check_plugin
 
 REGISTERED = [(info.family, info.name) for family in GROUPS for info in Registry().info(family)]
+
+#: built-in plugins that need what the test environment cannot have (an extra outside `all`, a model file that
+#: cannot be downloaded offline): here they must fail only at construction, saying what is missing; their own tests
+#: run the checker on a fake backend. Each is checked in full once its package and its default model file are present.
+NEEDS_ASSETS = {
+    # tests/plugins/test_vision_mediapipe.py runs its checker on a fake mediapipe
+    ("hand_detectors", "mediapipe"): lambda: (
+        importlib.util.find_spec("mediapipe") is not None and Path("hand_landmarker.task").is_file()
+    ),
+}
 
 
 @pytest.fixture(scope="module")
@@ -22,4 +35,10 @@ def test_the_built_in_plugins_are_registered():
 @pytest.mark.parametrize(("family", "name"), REGISTERED, ids=[f"{f}:{n}" for f, n in REGISTERED])
 def test_plugin_passes_its_checker(registry, family, name):
     report = check_plugin(registry, family, name)
-    assert report.ok, report.summary()
+    if NEEDS_ASSETS.get((family, name), lambda: True)():
+        assert report.ok, report.summary()
+        return
+    # without its assets the plugin loads, and building it fails with what to install or fetch, nothing else
+    failed = [r for r in report.results if not r.passed and not r.skipped]
+    assert [r.rule for r in failed] == ["construct"], report.summary()
+    assert "pip install 'viewil[mediapipe]'" in failed[0].reason or "hand_landmarker.task" in failed[0].reason

@@ -1,0 +1,387 @@
+"""The ``mediapipe`` hand detector: registration without the extra, the landmarks-to-detection conversion, and the
+adapter's use of the MediaPipe Tasks API through a fake ``mediapipe`` package.
+
+The real MediaPipe path is not exercised: mediapipe is not installed in the test environment (it is an optional
+extra outside ``all``) and no ``hand_landmarker.task`` model file can be obtained offline. The fake below stands in
+for the transport only (``mp.Image``, ``BaseOptions``, ``HandLandmarkerOptions``, ``HandLandmarker``): it records
+what the adapter hands it and returns canned landmarks, so the adapter's own logic is what is tested.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import subprocess
+import sys
+import types
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from viewil_vision.mediapipe_hand import MODEL_PAGE, MediaPipeHandDetector, detection_from_landmarks
+
+from view_core import prior_extract
+from view_core.cli import main
+from view_core.errors import ConfigError, ModelFileError, PluginLoadError, ShapeError
+from view_core.interfaces import HandDetection
+from view_core.registry import INSTALL_HINTS, Registry
+from view_core.testing import check_hand_detector, check_plugin
+
+
+# a fake mediapipe ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Landmark:
+    x: float
+    y: float
+    z: float = 0.0
+
+
+@dataclass(frozen=True)
+class Category:
+    score: float
+    category_name: str = "Right"
+    index: int = 0
+
+
+@dataclass(frozen=True)
+class Result:
+    hand_landmarks: list[list[Landmark]] = field(default_factory=list)
+    handedness: list[list[Category]] = field(default_factory=list)
+    hand_world_landmarks: list[list[Landmark]] = field(default_factory=list)
+
+
+class ImageFormat(enum.Enum):
+    SRGB = 1
+    SRGBA = 2
+    GRAY8 = 3
+
+
+class RunningMode(enum.Enum):
+    IMAGE = "IMAGE"
+    VIDEO = "VIDEO"
+    LIVE_STREAM = "LIVE_STREAM"
+
+
+class FakeImage:
+    """``mp.Image(image_format=..., data=...)``; keeps a copy of the pixels, as MediaPipe does."""
+
+    def __init__(self, *, image_format: ImageFormat, data: np.ndarray) -> None:
+        self.image_format = image_format
+        self.data = np.array(data, copy=True)
+
+
+@dataclass(frozen=True)
+class BaseOptions:
+    model_asset_path: str | None = None
+    model_asset_buffer: bytes | None = None
+
+
+@dataclass(frozen=True)
+class HandLandmarkerOptions:
+    base_options: BaseOptions
+    running_mode: RunningMode = RunningMode.IMAGE
+    num_hands: int = 1
+    min_hand_detection_confidence: float = 0.5
+    min_hand_presence_confidence: float = 0.5
+    min_tracking_confidence: float = 0.5
+    result_callback: Callable[..., None] | None = None
+
+
+@dataclass
+class FakeMediaPipe:
+    """What the fake was given (``options``, ``images``, ``closed``) and what it answers (``answer(image)``)."""
+
+    options: list[HandLandmarkerOptions] = field(default_factory=list)
+    images: list[FakeImage] = field(default_factory=list)
+    closed: int = 0
+    answer: Callable[[FakeImage], Result] = lambda image: Result()
+    create_error: Exception | None = None
+
+
+@pytest.fixture
+def fake_mp(monkeypatch: pytest.MonkeyPatch) -> FakeMediaPipe:
+    """A ``mediapipe`` package in ``sys.modules`` with the Tasks API parts the adapter uses."""
+    state = FakeMediaPipe()
+
+    class HandLandmarker:
+        @classmethod
+        def create_from_options(cls, options: HandLandmarkerOptions) -> HandLandmarker:
+            if state.create_error is not None:
+                raise state.create_error
+            state.options.append(options)
+            return cls()
+
+        def detect(self, image: FakeImage) -> Result:
+            state.images.append(image)
+            return state.answer(image)
+
+        def close(self) -> None:
+            state.closed += 1
+
+    mp = types.ModuleType("mediapipe")
+    tasks = types.ModuleType("mediapipe.tasks")
+    python = types.ModuleType("mediapipe.tasks.python")
+    vision = types.ModuleType("mediapipe.tasks.python.vision")
+    mp.Image = FakeImage  # type: ignore[attr-defined]
+    mp.ImageFormat = ImageFormat  # type: ignore[attr-defined]
+    mp.tasks = tasks  # type: ignore[attr-defined]
+    tasks.python = python  # type: ignore[attr-defined]
+    python.BaseOptions = BaseOptions  # type: ignore[attr-defined]
+    python.vision = vision  # type: ignore[attr-defined]
+    vision.RunningMode = RunningMode  # type: ignore[attr-defined]
+    vision.HandLandmarkerOptions = HandLandmarkerOptions  # type: ignore[attr-defined]
+    vision.HandLandmarker = HandLandmarker  # type: ignore[attr-defined]
+    for module in (mp, tasks, python, vision):
+        monkeypatch.setitem(sys.modules, module.__name__, module)
+    return state
+
+
+@pytest.fixture
+def model(tmp_path: Path) -> Path:
+    """A stand-in model file (the fake never reads it)."""
+    path = tmp_path / "hand_landmarker.task"
+    path.write_bytes(b"not a real model")
+    return path
+
+
+def landmarks(box_norm: tuple[float, float, float, float], wrist_norm: tuple[float, float]) -> np.ndarray:
+    """(21, 2) normalised landmarks: the wrist, then 20 spread over ``box_norm`` (x0, y0, x1, y1) with both
+    corners among them.
+    """
+    x0, y0, x1, y1 = box_norm
+    t = np.linspace(0.0, 1.0, 20)
+    rest = np.stack([x0 + t * (x1 - x0), y1 - t * (y1 - y0)], axis=1)
+    rest[1] = (x1, y1)
+    rest[2] = (x0, y0)
+    return np.vstack([np.asarray(wrist_norm, dtype=np.float64), rest])
+
+
+def hand(xy: np.ndarray, score: float) -> tuple[list[Landmark], list[Category]]:
+    return [Landmark(float(x), float(y)) for x, y in xy], [Category(score)]
+
+
+def result(*hands: tuple[list[Landmark], list[Category]]) -> Result:
+    return Result(hand_landmarks=[h[0] for h in hands], handedness=[h[1] for h in hands])
+
+
+# without mediapipe --------------------------------------------------------------------------------------------------
+def test_creating_it_without_mediapipe_fails_with_the_install_hint(monkeypatch, model):
+    monkeypatch.setitem(sys.modules, "mediapipe", None)  # `import mediapipe` raises ImportError, installed or not
+    assert INSTALL_HINTS["mediapipe"] == "viewil[mediapipe]"
+    with pytest.raises(PluginLoadError, match=r"pip install 'viewil\[mediapipe\]'") as err:
+        MediaPipeHandDetector(model_path=str(model))
+    assert (err.value.group, err.value.name) == ("hand_detectors", "mediapipe")
+    with pytest.raises(PluginLoadError, match=r"pip install 'viewil\[mediapipe\]'"):
+        Registry().create("hand_detectors", "mediapipe", model_path=str(model))
+
+
+def test_the_registry_lists_and_loads_it_without_mediapipe(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "mediapipe", None)
+    registry = Registry()
+    assert "mediapipe" in registry.names("hand_detectors")
+    assert registry.load("hand_detectors", "mediapipe") is MediaPipeHandDetector
+    report = registry.report(schemas=True)
+    assert "mediapipe" in report["plugins"]["hand_detectors"]  # loadable: only creating it needs the package
+    assert "mediapipe" not in report["broken"].get("hand_detectors", {})
+    schema = report["params"]["hand_detectors"]["mediapipe"]
+    assert {"model_path", "min_detection_confidence", "min_presence_confidence", "box_margin"} <= set(
+        schema["properties"]
+    )
+    assert main(["plugins", "list"]) == 0
+    assert "mediapipe" in capsys.readouterr().out
+
+
+def test_importing_the_module_does_not_import_mediapipe():
+    code = (
+        "import sys; sys.modules['mediapipe'] = None\n"  # any `import mediapipe` would now raise
+        "import viewil_vision.mediapipe_hand as m\n"
+        "assert m.MediaPipeHandDetector.Params().model_path == 'hand_landmarker.task'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+
+
+# detection_from_landmarks -------------------------------------------------------------------------------------------
+def test_the_wrist_is_landmark_0_and_the_box_the_extent_plus_the_margin():
+    xy = landmarks((0.2, 0.3, 0.4, 0.6), (0.3, 0.55))
+    d = detection_from_landmarks(xy, 0.875, 200, 100, 0.25)
+    assert isinstance(d, HandDetection)
+    np.testing.assert_allclose(d.wrist_px, [60.0, 55.0])  # (0.3 * 200, 0.55 * 100)
+    # extent x 40..80 (40 px), y 30..60 (30 px); 0.25 of each added on both sides
+    np.testing.assert_allclose(d.box_px, [30.0, 22.5, 90.0, 67.5])
+    assert d.score == 0.875 and d.contact is False
+    no_margin = detection_from_landmarks(xy, 0.875, 200, 100, 0.0)
+    np.testing.assert_allclose(no_margin.box_px, [40.0, 30.0, 80.0, 60.0])
+
+
+def test_a_hand_cut_by_the_border_is_clipped_to_the_image():
+    # MediaPipe puts the landmarks of a hand leaving the frame outside [0, 1]
+    xy = landmarks((0.8, -0.1, 1.2, 0.3), (1.1, -0.05))
+    d = detection_from_landmarks(xy, 1.5, 100, 50, 0.1)
+    np.testing.assert_allclose(d.box_px, [76.0, 0.0, 100.0, 17.0])  # x 80..120 -> 76..124; y -5..15 -> -7..17
+    np.testing.assert_allclose(d.wrist_px, [100.0, 0.0])
+    assert d.score == 1.0  # scores are kept in [0, 1]
+
+
+def test_bad_landmarks_are_refused():
+    with pytest.raises(ShapeError, match=r"expected shape \(21, 2\), got \(20, 2\)"):
+        detection_from_landmarks(np.zeros((20, 2)), 0.5, 10, 10, 0.1)
+    with pytest.raises(ShapeError):
+        detection_from_landmarks(np.full((21, 2), np.nan), 0.5, 10, 10, 0.1)
+    with pytest.raises(ShapeError, match="at least 1 x 1"):
+        detection_from_landmarks(np.zeros((21, 2)), 0.5, 0, 10, 0.1)
+
+
+# the adapter, on the fake -------------------------------------------------------------------------------------------
+def test_the_options_given_to_mediapipe(fake_mp, model):
+    MediaPipeHandDetector(
+        model_path=str(model), num_hands=3, min_detection_confidence=0.7, min_presence_confidence=0.25
+    )
+    (options,) = fake_mp.options
+    assert options.base_options.model_asset_path == str(model)
+    assert options.running_mode is RunningMode.IMAGE
+    assert options.num_hands == 3
+    assert options.min_hand_detection_confidence == 0.7
+    assert options.min_hand_presence_confidence == 0.25
+
+
+def test_a_relative_model_path_is_given_to_mediapipe_as_an_absolute_one(fake_mp, model, monkeypatch):
+    monkeypatch.chdir(model.parent)
+    MediaPipeHandDetector()  # the default: hand_landmarker.task in the working folder
+    assert fake_mp.options[0].base_options.model_asset_path == str(model)
+
+
+def test_the_frame_is_handed_over_as_an_srgb_image_and_left_unchanged(fake_mp, model):
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    before = rgb.copy()
+    MediaPipeHandDetector(model_path=str(model)).detect(rgb)
+    (image,) = fake_mp.images
+    assert isinstance(image, FakeImage)
+    assert image.image_format is ImageFormat.SRGB
+    assert image.data.dtype == np.uint8 and image.data.shape == (48, 64, 3)
+    np.testing.assert_array_equal(image.data, before)
+    np.testing.assert_array_equal(rgb, before)
+
+
+def test_no_hand_gives_none(fake_mp, model):
+    assert MediaPipeHandDetector(model_path=str(model)).detect(np.zeros((20, 30, 3), np.uint8)) is None
+
+
+def test_the_most_confident_of_several_hands_is_returned(fake_mp, model):
+    weak = landmarks((0.1, 0.1, 0.2, 0.2), (0.15, 0.2))
+    strong = landmarks((0.5, 0.4, 0.9, 0.8), (0.7, 0.8))
+    fake_mp.answer = lambda image: result(hand(weak, 0.6), hand(strong, 0.9), hand(weak, 0.3))
+    d = MediaPipeHandDetector(model_path=str(model), box_margin=0.05).detect(np.zeros((100, 200, 3), np.uint8))
+    assert d is not None and d.score == pytest.approx(0.9)
+    expected = detection_from_landmarks(strong, 0.9, 200, 100, 0.05)
+    np.testing.assert_allclose(d.box_px, expected.box_px)
+    np.testing.assert_allclose(d.wrist_px, [140.0, 80.0])
+    assert d.contact is False
+
+
+def test_a_bad_frame_is_refused_before_mediapipe_sees_it(fake_mp, model):
+    with pytest.raises(ShapeError, match=r"\(H, W, 3\) uint8"):
+        MediaPipeHandDetector(model_path=str(model)).detect(np.zeros((10, 10), np.uint8))
+    assert fake_mp.images == []
+
+
+def test_close_is_safe_twice_and_detect_after_it_says_so(fake_mp, model):
+    with MediaPipeHandDetector(model_path=str(model)) as detector:
+        pass
+    detector.close()
+    assert fake_mp.closed == 1
+    with pytest.raises(RuntimeError, match="closed"):
+        detector.detect(np.zeros((4, 4, 3), np.uint8))
+
+
+# the model file -----------------------------------------------------------------------------------------------------
+def test_a_missing_model_file_is_named_with_where_to_get_one(fake_mp, tmp_path):
+    missing = tmp_path / "models" / "hand_landmarker.task"
+    with pytest.raises(ConfigError) as err:
+        MediaPipeHandDetector(model_path=str(missing))
+    message = str(err.value)
+    assert str(missing) in message and "no such file" in message
+    assert "hand_landmarker.task" in message and "Hand landmark detection" in message and MODEL_PAGE in message
+    assert err.value.key == "model_path"
+    assert fake_mp.options == []
+
+
+def test_an_unreadable_model_file_is_named(fake_mp, tmp_path, model):
+    folder = tmp_path / "folder.task"
+    folder.mkdir()
+    with pytest.raises(ModelFileError, match="is not a file") as err:
+        MediaPipeHandDetector(model_path=str(folder))
+    assert err.value.path == folder
+    fake_mp.create_error = RuntimeError("Unable to open zip archive.")
+    with pytest.raises(ModelFileError, match="cannot load .*hand_landmarker.task.*Unable to open zip") as err:
+        MediaPipeHandDetector(model_path=str(model))
+    assert err.value.path == model
+
+
+def test_parameters_are_validated_through_the_registry():
+    registry = Registry()
+    with pytest.raises(ConfigError, match=r"model_path: .*\.task model file"):
+        registry.validate("hand_detectors", "mediapipe", {"model_path": "hand.tflite"})
+    with pytest.raises(ConfigError, match="min_detection_confidence"):
+        registry.validate("hand_detectors", "mediapipe", {"min_detection_confidence": 1.5})
+    with pytest.raises(ConfigError, match="unknown parameter"):
+        registry.validate("hand_detectors", "mediapipe", {"model": "hand_landmarker.task"})
+
+
+# conformance ----------------------------------------------------------------------------------------------------------
+def test_it_passes_the_hand_detector_checker_on_the_fake(fake_mp, model, monkeypatch):
+    def answer(image: FakeImage) -> Result:
+        if not image.data.any():
+            return Result()
+        return result(
+            hand(landmarks((0.2, 0.3, 0.7, 0.9), (0.45, 0.9)), 0.8), hand(landmarks((0, 0, 1, 1), (0, 0)), 0.4)
+        )
+
+    fake_mp.answer = answer
+    monkeypatch.chdir(model.parent)  # the default model_path, as the checker creates it with no parameters
+    report = check_plugin(Registry(), "hand_detectors", "mediapipe")
+    assert report.ok, report.summary()
+    assert not any(r.skipped for r in report.results)
+    direct = check_hand_detector(lambda: MediaPipeHandDetector(model_path=str(model)))
+    assert direct.ok, direct.summary()
+
+
+# viewil prior extract --hand-detector-params ------------------------------------------------------------------------
+class Stop(Exception):
+    pass
+
+
+def test_prior_extract_passes_the_hand_detector_params(monkeypatch, tmp_path, model):
+    seen: dict[str, Any] = {}
+
+    def fake_extract(recording: Any, **kwargs: Any) -> Any:
+        seen.update(kwargs, recording=recording)
+        raise Stop
+
+    monkeypatch.setattr(prior_extract, "extract_prior", fake_extract)
+    params = {"model_path": str(model), "min_detection_confidence": 0.6}
+    argv = ["prior", "extract", str(tmp_path), "--hand-detector", "mediapipe"]
+    with pytest.raises(Stop):
+        main([*argv, "--hand-detector-params", json.dumps(params)])
+    assert seen["hand_detector"] == "mediapipe" and seen["hand_params"] == params
+    assert isinstance(seen["registry"], Registry)
+
+
+@pytest.mark.parametrize(
+    ("given", "message"),
+    [
+        ("{model_path: x}", "--hand-detector-params: not JSON"),
+        ('["hand_landmarker.task"]', "--hand-detector-params: expected a JSON object"),
+        ('{"model": "x.task"}', "--hand-detector-params: hand_detector 'mediapipe'.model: unknown parameter"),
+        ('{"box_margin": -1}', "--hand-detector-params: hand_detector 'mediapipe'.box_margin"),
+    ],
+)
+def test_bad_hand_detector_params_fail_in_one_line_before_the_recording_is_read(given, message, tmp_path, capsys):
+    argv = ["prior", "extract", str(tmp_path / "nothing"), "--hand-detector", "mediapipe"]
+    rc = main([*argv, "--hand-detector-params", given])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err, err
