@@ -4,12 +4,15 @@
   glove or wristband; wrist pixel by ``wrist_rule`` (the blob's centroid, or its arm end).
 - ``ColorObjectDetector`` (entry point ``color``, group ``viewil.object_detectors``): objects by colour from a
   palette file (``load_palette``; ``DEFAULT_PALETTE`` matches the simulated cup and four distractor colours).
+- ``MediaPipeHandDetector`` (entry point ``mediapipe``): MediaPipe Tasks' HandLandmarker with a user-supplied
+  ``.task`` model, wrist = landmark 0 (``pip install 'viewil[mediapipe]'``, imported when a detector is built).
 - ``viewil_vision.hsv``: the shared segmentation (HSV ranges, blobs, boxes, centroids, scores).
 """
 
 from viewil_vision.color import ColorObjectDetector, ColorParams
 from viewil_vision.hsv import Blob, HsvRange
 from viewil_vision.marker import MarkerHandDetector, MarkerParams, wrist_pixel
+from viewil_vision.mediapipe_hand import MediaPipeHandDetector, MediaPipeHandParams, detection_from_landmarks
 from viewil_vision.palette import DEFAULT_PALETTE, Palette, check_palette, load_palette
 
 __all__ = [
@@ -20,8 +23,11 @@ __all__ = [
     "HsvRange",
     "MarkerHandDetector",
     "MarkerParams",
+    "MediaPipeHandDetector",
+    "MediaPipeHandParams",
     "Palette",
     "check_palette",
+    "detection_from_landmarks",
     "load_palette",
     "wrist_pixel",
 ]
