@@ -75,7 +75,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.json:
         _json_line({"ok": not failed, "reports": [r.to_dict() for r in reports]})
     elif reports:
-        summary = f"{len(reports)} plugin(s) checked: {len(reports) - len(failed)} passed, {len(failed)} failed"
+        unbuilt = sum(1 for r in reports if r.ok and any(x.rule == "construct" and x.skipped for x in r.results))
+        summary = (
+            f"{len(reports)} plugin(s) checked: {len(reports) - len(failed) - unbuilt} passed, {len(failed)} failed"
+            + (f", {unbuilt} not built (an optional package is missing)" if unbuilt else "")
+        )
         console.print(Text(summary, style="bold red" if failed else "bold green"))
     return 1 if failed else 0
 
@@ -85,6 +89,10 @@ def _show(console: Any, report: CheckReport, *, verbose: bool) -> None:
     from rich.text import Text
 
     n = len(report.results)
+    unbuilt = [r for r in report.results if r.rule == "construct" and r.skipped]
+    if report.ok and unbuilt:  # an optional package is missing: nothing was checked, and that is not a failure
+        console.print(Text.assemble(("SKIP", "bold yellow"), f" {report.subject}: {unbuilt[0].reason}"))
+        return
     if report.ok:
         skipped = sum(r.skipped for r in report.results)
         note = f" ({skipped} skipped)" if skipped else ""

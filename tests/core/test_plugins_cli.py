@@ -72,6 +72,29 @@ def test_check_fails_with_the_rule_and_reason(installed, capsys):
     assert "failed indices.contract: still: indices are not strictly increasing: [8, 6, 4, 2, 0]" in out
 
 
+class NeedsExtra(Every):
+    """Imports its optional package when built, as the mediapipe detector does."""
+
+    def __init__(self, **params: Any) -> None:
+        from view_core.errors import PluginLoadError
+
+        raise PluginLoadError(
+            "needs the frobnicate package; install it with: pip install 'viewil[frob]'", group="compressors", name="x"
+        )
+
+
+def test_check_skips_a_plugin_whose_optional_package_is_missing_saying_what_to_install(monkeypatch, capsys):
+    plugins = {"viewil.compressors": [EP("every", Every), EP("needs-extra", NeedsExtra)]}
+    monkeypatch.setattr(md, "entry_points", lambda group: plugins.get(group, []))
+    rc, out, _ = run(capsys, "plugins", "check", "compressors")
+    assert rc == 0  # not a contract failure: nothing could be checked
+    assert "SKIP compressors:needs-extra: not checked: needs the frobnicate package" in out
+    assert "pip install 'viewil[frob]'" in out
+    assert "2 plugin(s) checked: 1 passed, 0 failed, 1 not built (an optional package is missing)" in out
+    report = check_plugin(Registry(), "compressors", "needs-extra")
+    assert report.ok and [(r.rule, r.skipped) for r in report.results] == [("load", False), ("construct", True)]
+
+
 def test_check_without_arguments_checks_every_plugin(installed, capsys):
     rc, out, _ = run(capsys, "plugins", "check")
     assert rc == 1

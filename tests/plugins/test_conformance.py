@@ -12,7 +12,7 @@ from view_core.testing import check_plugin
 REGISTERED = [(info.family, info.name) for family in GROUPS for info in Registry().info(family)]
 
 #: built-in plugins that need what the test environment cannot have (an extra outside `all`, a model file that
-#: cannot be downloaded offline): here they must fail only at construction, saying what is missing; their own tests
+#: cannot be downloaded offline): here their construction must be skipped, saying what to install; their own tests
 #: run the checker on a fake backend. Each is checked in full once its package and its default model file are present.
 NEEDS_ASSETS = {
     # tests/plugins/test_vision_mediapipe.py runs its checker on a fake mediapipe
@@ -38,7 +38,9 @@ def test_plugin_passes_its_checker(registry, family, name):
     if NEEDS_ASSETS.get((family, name), lambda: True)():
         assert report.ok, report.summary()
         return
-    # without its assets the plugin loads, and building it fails with what to install or fetch, nothing else
-    failed = [r for r in report.results if not r.passed and not r.skipped]
-    assert [r.rule for r in failed] == ["construct"], report.summary()
-    assert "pip install 'viewil[mediapipe]'" in failed[0].reason or "hand_landmarker.task" in failed[0].reason
+    # without its package the plugin loads, and building it is skipped with what to install; nothing else runs.
+    # (With the package but no model file, building fails, naming the file: a user's setting to fix.)
+    assert report.ok, report.summary()
+    construct = [r for r in report.results if r.rule == "construct"]
+    assert len(construct) == 1 and construct[0].skipped and "pip install 'viewil[mediapipe]'" in construct[0].reason
+    assert [r.rule for r in report.results] == ["load", "construct"]

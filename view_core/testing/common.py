@@ -16,6 +16,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from view_core.errors import PluginLoadError
 from view_core.interfaces import CONTEXT
 from view_core.params import Params, describe_error
 from view_core.testing.results import Rules, Violation, ensure
@@ -36,9 +37,17 @@ def params_model(cls: type) -> type[Params] | None:
 
 
 def construct(rules: Rules, factory: Callable[..., Any], *args: Any, **kwargs: Any) -> Any | None:
-    """Rule ``construct``: ``factory(*args, **kwargs)`` builds the plugin; returns it, or None when it raised."""
+    """Rule ``construct``: ``factory(*args, **kwargs)`` builds the plugin; returns it, or None when it raised.
+
+    A plugin that raises ``PluginLoadError`` here needs an optional package that is not installed (it imports it
+    when built, so the rest of viewil works without it): the rule is skipped with that error, which says what to
+    install, and the checks that need an instance are not run.
+    """
     built: list[Any] = []
-    rules.check("construct", lambda: built.append(factory(*args, **kwargs)))
+    try:
+        rules.check("construct", lambda: built.append(factory(*args, **kwargs)), reraise=(PluginLoadError,))
+    except PluginLoadError as exc:
+        rules.skip("construct", f"not checked: {exc}")
     return built[0] if built else None
 
 

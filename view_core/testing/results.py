@@ -116,10 +116,15 @@ class Rules:
         self.group = group
         self.results: list[CheckResult] = []
 
-    def check(self, rule: str, body: Callable[[], object]) -> bool:
-        """Run ``body``; record ``rule`` as passed, or failed with the reason. Returns whether it passed."""
+    def check(self, rule: str, body: Callable[[], object], *, reraise: tuple[type[Exception], ...] = ()) -> bool:
+        """Run ``body``; record ``rule`` as passed, or failed with the reason. Returns whether it passed.
+
+        Exceptions of the types in ``reraise`` are not recorded: they propagate to the caller, which decides.
+        """
         try:
             body()
+        except reraise:
+            raise
         except Violation as exc:
             self.results.append(CheckResult(rule=rule, passed=False, reason=str(exc)))
             return False
