@@ -18,6 +18,7 @@ from collections import Counter
 from typing import Any
 
 from view_core.campaign.grid import MAIN
+from view_core.errors import ViewilError
 from view_core.report.data import load_campaigns
 
 _NUMBER = re.compile(r"-?\d+(\.\d+)?")
@@ -68,7 +69,10 @@ def main() -> None:
     ap.add_argument("--variant")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    rows = summarise(a.db, a.campaign, a.variant)
+    try:
+        rows = summarise(a.db, a.campaign, a.variant)
+    except ViewilError as exc:  # a missing or unreadable database, an unknown campaign: one line naming it
+        raise SystemExit(f"error: {exc}") from None
     if a.json:
         print(json.dumps(rows))
         return
