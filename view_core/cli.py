@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata as md
 import json
 import os
 import sys
@@ -11,7 +12,7 @@ from typing import Any, NoReturn
 
 from pydantic import ValidationError
 
-from view_core.cli_args import int_arg, real_arg
+from view_core.cli_args import int_arg, plugin_params, real_arg
 from view_core.errors import ViewilError
 
 __all__ = ["main", "build_parser"]
@@ -39,17 +40,42 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     from view_core.config import LearnConfig
     from view_core.learn import RolloutRecord, run_trial
 
+    video: dict[str, Any] = {}
+    task = args.task
+    if args.video is not None:
+        from view_core.video_prior import recording_task
+
+        shown = recording_task(args.video)
+        if task is None:
+            task = shown
+        video = {
+            "prior": args.prior or "video",
+            "video": args.video,
+            "hand_detector": args.hand_detector,
+            "object_detector": args.object_detector,
+            "hand_detector_params": plugin_params("--hand-detector-params", args.hand_detector_params),
+            "object_detector_params": plugin_params("--object-detector-params", args.object_detector_params),
+        }
+    elif args.prior not in (None, "scripted"):
+        video = {"prior": args.prior, "clutter": args.clutter}
+    if task is None:
+        args.parser.error("the following arguments are required: --task (or --video DIR, whose scene.json names it)")
+    from_video = bool(video)
     config = LearnConfig(
-        task=args.task,
+        task=task,
         robot=args.robot,
+        robot_params={"robot_config": args.robot_config} if args.robot_config else {},
+        observer=args.observer,
         compressor=args.compressor,
         explorer=args.explorer,
-        reward_unit=args.reward,
-        noise_model=args.noise_model,
-        noise_std_m=args.noise,
+        reward_unit=args.reward or ("m" if from_video and args.observer == "state" else "px"),
+        noise_model=args.noise_model or ("none" if from_video else "gaussian"),
+        noise_std_m=args.noise if args.noise is not None else (0.0 if from_video else 0.15),
+        object_noise_std_m=0.0 if from_video else 0.01,
         budget=args.budget,
         residual=args.residual,
         residual_path=args.residual_path,
+        **video,
     )
     from rich.console import Console
 
@@ -89,7 +115,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from view_core.config import MAX_BUDGET, MAX_NOISE_STD_M
+    from view_core.config import MAX_BUDGET, MAX_CLUTTER, MAX_NOISE_STD_M
 
     parser = _Parser(prog="viewil", description="VIEW: visual imitation learning with waypoints")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -102,15 +128,45 @@ def build_parser() -> argparse.ArgumentParser:
     add_demo_parser(sub)
     add_prior_parser(sub)
 
-    learn = sub.add_parser("learn", help="learn one task from one simulated demonstration")
-    learn.add_argument("--task", choices=["pick", "push", "move"], required=True)
+    learn = sub.add_parser(
+        "learn", help="learn one task from one demonstration: the robot's own (simulated) or a video of a person"
+    )
+    learn.add_argument(
+        "--task", choices=["pick", "push", "move"], default=None, help="required unless --video names the task"
+    )
+    learn.add_argument(
+        "--video",
+        default=None,
+        metavar="DIR",
+        help="learn from this recording (viewil demo record writes one): the prior is extracted from its frames, "
+        "the simulated robot is reset to its scene.json; the defaults become --reward m, --noise-model none",
+    )
+    learn.add_argument(
+        "--prior",
+        choices=["scripted", "video", "video-truth"],
+        default=None,
+        help="scripted (default without --video), video (default with it) or video-truth (the recording's ground "
+        "truth as the prior: the baseline); video or video-truth without --video record the seed's own video",
+    )
+    learn.add_argument(
+        "--clutter",
+        type=int_arg(0, MAX_CLUTTER),
+        default=0,
+        help="distractors in the trial's own recording (--prior video without --video)",
+    )
+    learn.add_argument("--hand-detector", default="marker", help="hand detector plugin of a video prior (marker)")
+    learn.add_argument("--object-detector", default="color", help="object detector plugin of a video prior (color)")
+    learn.add_argument("--hand-detector-params", metavar="JSON", help="its parameters, a JSON object")
+    learn.add_argument("--object-detector-params", metavar="JSON", help="its parameters, a JSON object")
     learn.add_argument(
         "--noise",
         type=real_arg(0.0, MAX_NOISE_STD_M),
-        default=0.15,
-        help=f"Gaussian prior noise sigma, metres, in [0, {MAX_NOISE_STD_M:g}] (default 0.15)",
+        default=None,
+        help=f"Gaussian prior noise sigma, metres, in [0, {MAX_NOISE_STD_M:g}] (default 0.15; 0 with --video)",
     )
-    learn.add_argument("--noise-model", choices=["none", "gaussian", "tanh"], default="gaussian")
+    learn.add_argument(
+        "--noise-model", choices=["none", "gaussian", "tanh"], default=None, help="gaussian (none with --video)"
+    )
     learn.add_argument("--seed", type=int_arg(0, MAX_SEED), default=0, help="trial seed, >= 0 (default 0)")
     learn.add_argument(
         "--budget",
@@ -125,15 +181,26 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument(
         "--reward",
         choices=["px", "m"],
-        default="px",
-        help="reward in camera pixels (default) or metres, the 3-D object distance of the paper's simulations",
+        default=None,
+        help="reward in camera pixels (default) or metres, the 3-D object distance of the paper's simulations "
+        "(default with a video prior)",
     )
-    learn.add_argument("--robot", default="pybullet-panda")
+    learn.add_argument("--robot", default="pybullet-panda", help="robot plugin (pybullet-panda; ur10-zenoh)")
+    learn.add_argument(
+        "--robot-config", default=None, metavar="TOML", help="the robot's config file (ur10-zenoh: a client.toml)"
+    )
+    learn.add_argument(
+        "--observer",
+        choices=["state", "camera"],
+        default="state",
+        help="state: the simulator's object state (default); camera: the robot's own RGB-D views at the waypoints "
+        "through --object-detector (pixel reward, depth, a vision grasp check)",
+    )
     learn.add_argument("--residual", default=None, help="residual plugin name (needs --residual-path)")
     learn.add_argument("--residual-path", default=None)
     learn.add_argument("--json", action="store_true", help="end with one JSON line of the summary")
     learn.add_argument("--quiet", action="store_true", help="no per-rollout progress")
-    learn.set_defaults(func=_cmd_learn)
+    learn.set_defaults(func=_cmd_learn, parser=learn)
 
     bench = sub.add_parser("bench", help="rollout and trial timings of a simulated robot")
     bench.add_argument("--robot", default="pybullet-panda")
@@ -155,7 +222,31 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     else:
         add_parsers(sub)
+    _add_plugin_commands(sub)
     return parser
+
+
+def _add_plugin_commands(sub: Any) -> None:
+    """Sub-commands from the ``viewil.commands`` entry points (``add_parser(subparsers)`` functions, e.g. the robot
+    host's ``robot-host``); one that fails to load becomes a command that says why, never breaking the others.
+    """
+    for ep in md.entry_points(group="viewil.commands"):
+        try:
+            ep.load()(sub)
+        except Exception as exc:  # a broken third-party command must not break viewil
+            why = f"{type(exc).__name__}: {exc}"
+            if isinstance(exc, ModuleNotFoundError) and (exc.name or "").split(".")[0] in ("zenoh", "msgpack"):
+                why += "; install it with: pip install 'viewil[host]'"
+            try:
+                broken = sub.add_parser(ep.name, help=f"(unavailable: {why})")
+            except argparse.ArgumentError:
+                continue  # it registered its name before failing: its own parser stands
+            broken.set_defaults(func=lambda _args, name=ep.name, why=why: _unavailable(name, why))
+
+
+def _unavailable(name: str, why: str) -> int:
+    sys.stderr.write(f"viewil: command {name!r} is unavailable: {why}\n")
+    return 2
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,12 +1,18 @@
-"""Argument types shared by the ``viewil`` sub-commands: strict, bounded integers and finite numbers."""
+"""Argument types shared by the ``viewil`` sub-commands: strict, bounded integers and finite numbers; plugin
+parameters given as a JSON object.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from collections.abc import Callable
+from typing import Any
 
-__all__ = ["int_arg", "real_arg"]
+from view_core.errors import ConfigError
+
+__all__ = ["int_arg", "real_arg", "plugin_params"]
 
 
 def int_arg(low: int, high: int) -> Callable[[str], int]:
@@ -39,3 +45,16 @@ def real_arg(low: float, high: float) -> Callable[[str], float]:
 
     parse.__name__ = "number"
     return parse
+
+
+def plugin_params(option: str, text: str | None) -> dict[str, Any]:
+    """The JSON object given to ``option`` as a dict ({} when not given); ConfigError naming the option otherwise."""
+    if text is None:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{option}: not JSON ({exc}): {text!r}", key=option) from exc
+    if not isinstance(value, dict):
+        raise ConfigError(f"{option}: expected a JSON object of parameters, got {text!r}", key=option)
+    return value

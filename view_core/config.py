@@ -17,7 +17,15 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from view_core.model import RewardUnit
 
-__all__ = ["LearnConfig", "MAX_BUDGET", "MAX_NOISE_STD_M", "MAX_NAME_CHARS", "MAX_PATH_CHARS"]
+__all__ = [
+    "LearnConfig",
+    "LATER_FIELDS",
+    "MAX_BUDGET",
+    "MAX_CLUTTER",
+    "MAX_NOISE_STD_M",
+    "MAX_NAME_CHARS",
+    "MAX_PATH_CHARS",
+]
 
 #: the most rollouts one trial may take (a campaign's ``[limits] budget`` defaults far lower)
 MAX_BUDGET = 1_000_000
@@ -25,8 +33,25 @@ MAX_BUDGET = 1_000_000
 MAX_NOISE_STD_M = 10.0
 #: the longest plugin name
 MAX_NAME_CHARS = 200
-#: the longest model path
+#: the longest model or recording path
 MAX_PATH_CHARS = 4096
+#: the most distractors a trial's own recording may have
+MAX_CLUTTER = 12
+
+
+#: LearnConfig fields added after campaigns were first stored: left out of ``digest`` at their defaults
+LATER_FIELDS = (
+    "prior",
+    "video",
+    "clutter",
+    "hand_detector",
+    "hand_detector_params",
+    "object_detector",
+    "object_detector_params",
+    "observer",
+    "observer_params",
+    "extraction_params",
+)
 
 
 class LearnConfig(BaseModel):
@@ -67,6 +92,36 @@ class LearnConfig(BaseModel):
     residual_path: str | None = Field(None, max_length=MAX_PATH_CHARS)
     budget: int = Field(100, ge=1, le=MAX_BUDGET, description="rollouts in total, the first prior replay included")
     reward_unit: RewardUnit = "px"
+    prior: Literal["scripted", "video", "video-truth"] = Field(
+        "scripted",
+        description="scripted: the robot's own demonstration (the paper's simulations); video: extracted from a "
+        "recording of a person by the detectors below; video-truth: that recording's ground truth, a perfect "
+        "extraction (view_core.video_prior)",
+    )
+    video: str | None = Field(
+        None,
+        min_length=1,
+        max_length=MAX_PATH_CHARS,
+        description="the recording folder of a video prior; without one each trial records its own (task, clutter, "
+        "seed) through its robot",
+    )
+    clutter: int = Field(0, ge=0, le=MAX_CLUTTER, description="distractor objects in a trial's own recording")
+    hand_detector: str = Field("marker", min_length=1, max_length=MAX_NAME_CHARS)
+    hand_detector_params: dict[str, Any] = Field(default_factory=dict)
+    object_detector: str = Field("color", min_length=1, max_length=MAX_NAME_CHARS)
+    object_detector_params: dict[str, Any] = Field(default_factory=dict)
+    observer: Literal["state", "camera"] = Field(
+        "state",
+        description="what the explorer learns a rollout did to the object from: state, the robot's object state "
+        "plus the camera bias (simulation); camera, the robot's own RGB-D views at the waypoints through "
+        "object_detector (pixels, depth, a vision grasp signal: view_core.camera_observer)",
+    )
+    observer_params: dict[str, Any] = Field(
+        default_factory=dict, description="CameraObserverConfig fields (view_core.camera_observer)"
+    )
+    extraction_params: dict[str, Any] = Field(
+        default_factory=dict, description="PriorExtractionConfig fields (view_core.prior_extract) for a video prior"
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -80,6 +135,13 @@ class LearnConfig(BaseModel):
         }
 
     def digest(self) -> str:
-        """A stable short hash of the configuration (for the results database)."""
-        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True).encode()
+        """A stable short hash of the configuration (for the results database). Fields added after results were
+        first stored (``LATER_FIELDS``) count only when they differ from their defaults, so every configuration
+        written before them keeps its digest and its stored trials.
+        """
+        data = self.model_dump(mode="json")
+        for key in LATER_FIELDS:
+            if getattr(self, key) == type(self).model_fields[key].get_default(call_default_factory=True):
+                del data[key]
+        blob = json.dumps(data, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from view_core.cli_args import int_arg
+from view_core.config import MAX_CLUTTER
 from view_core.errors import PluginInterfaceError
 from view_core.interfaces import Robot
 from view_core.registry import Registry
@@ -30,7 +31,6 @@ __all__ = ["HumanDemo", "HumanDemoRecorder", "HumanTask", "HUMAN_TASKS", "record
 HumanTask = Literal["pick", "push", "move", "sequence"]
 HUMAN_TASKS: tuple[HumanTask, ...] = ("pick", "push", "move", "sequence")
 #: bounds of the command's arguments
-MAX_CLUTTER = 12
 MAX_SEED = 2**63 - 1
 MAX_IMAGE_PX = 4096
 
@@ -59,6 +59,12 @@ class HumanDemoRecorder(ABC):
         """Record ``demo`` into the new folder ``out_dir``; returns it, holding the recording, ``scene.json`` and
         ``truth.json``.
         """
+
+    def recording_signature(self) -> str:
+        """What identifies this recorder's output besides the request (its code, its assets): a recording cache
+        keyed by it never serves a recording made by an older recorder. By default the class's qualified name.
+        """
+        return f"{type(self).__module__}.{type(self).__qualname__}"
 
 
 def record(

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import numbers
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -42,6 +43,7 @@ from view_core.model import (
 from view_core.params import NoParams, Params
 
 if TYPE_CHECKING:
+    from view_core.recording import Frame
     from view_core.registry import Registry
 
 __all__ = [
@@ -58,6 +60,7 @@ __all__ = [
     "HandDetector",
     "ObjectDetection",
     "ObjectDetector",
+    "detect_in_frame",
     "Residual",
     "GROUPS",
     "CONTEXT",
@@ -286,8 +289,17 @@ class Robot(ABC):
         """Put the arm at home and the object where ``scene`` says (a real arm asks a person and waits)."""
 
     @abstractmethod
-    def execute(self, plan: Plan, *, render: bool = False) -> RolloutResult:
-        """Visit the plan's waypoints from home, at the robot's speed limit, and report what happened."""
+    def execute(
+        self, plan: Plan, *, render: bool = False, waypoint_frames: bool | Sequence[int] = False
+    ) -> RolloutResult:
+        """Visit the plan's waypoints from home, at the robot's speed limit, and report what happened.
+
+        render: a video of the execution in ``frames``; waypoint_frames: the camera's RGB-D view on arrival at each
+        waypoint (True) or at the rows listed, in ``view_rows`` / ``waypoint_rgb`` / ``waypoint_depth_m`` (what
+        ``observer = "camera"`` reads), with each grasp
+        checked: the closed hand rises a few centimetres before the grasp row is sampled, so the view shows whether
+        the object came with it.
+        """
 
     @abstractmethod
     def home(self) -> None:
@@ -345,6 +357,9 @@ class HandDetection:
 class HandDetector(Configured, ABC):
     """Finds the demonstrator's hand (wrist point and contact state) in an RGB frame. Constructed as
     ``cls(**params)``.
+
+    Prior extraction calls ``detect_frame`` with a recording's ``Frame`` (or a crop of one); by default it is
+    ``detect(frame.rgb)``. A detector that needs more of the frame (the simulator's segmentation) overrides it.
     """
 
     Params: ClassVar[type[Params]] = NoParams
@@ -352,6 +367,10 @@ class HandDetector(Configured, ABC):
     @abstractmethod
     def detect(self, rgb: np.ndarray) -> HandDetection | None:
         """rgb: (H, W, 3) uint8 -> the most confident hand, or None."""
+
+    def detect_frame(self, frame: Frame) -> HandDetection | None:
+        """The most confident hand in ``frame`` (``view_core.recording.Frame``), or None: ``detect(frame.rgb)``."""
+        return self.detect(frame.rgb)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -368,11 +387,27 @@ class ObjectDetection:
 
 
 class ObjectDetector(Configured, ABC):
-    """Finds labelled objects in an RGB frame. Constructed as ``cls(**params)`` (see ``Configured``)."""
+    """Finds labelled objects in an RGB frame. Constructed as ``cls(**params)`` (see ``Configured``).
+
+    Prior extraction calls ``detect_frame`` (a recording's ``Frame`` or a crop of one); by default it is
+    ``detect(frame.rgb)``, overridden by a detector that needs more of the frame (as ``HandDetector``'s).
+    """
 
     @abstractmethod
     def detect(self, rgb: np.ndarray) -> list[ObjectDetection]:
         """rgb: (H, W, 3) uint8 -> detections, most confident first."""
+
+    def detect_frame(self, frame: Frame) -> list[ObjectDetection]:
+        """The detections in ``frame`` (``view_core.recording.Frame``), most confident first: ``detect(frame.rgb)``."""
+        return self.detect(frame.rgb)
+
+
+def detect_in_frame(detector: Any, frame: Frame) -> Any:
+    """``detector.detect_frame(frame)``, or ``detector.detect(frame.rgb)`` for a duck-typed detector that implements
+    only the abstract ``detect`` (the registry accepts those): how callers run any registered detector on a frame.
+    """
+    method = getattr(detector, "detect_frame", None)
+    return method(frame) if callable(method) else detector.detect(frame.rgb)
 
 
 class Residual(ABC):

@@ -8,6 +8,11 @@ Every executed rollout counts against the budget, the first prior replay include
 A long-lived caller (a campaign worker, a benchmark process) that runs many trials on one robot owns a ``DemoCache``
 and passes it as ``run_trial(..., demos=cache)``: each (task, robot, seed) demonstration is then recorded once, not
 once per variant. Without one, ``run_trial`` records its demonstration itself; the result is the same either way.
+
+The demonstration comes from ``config.prior``: "scripted", the robot's own scripted demonstration on a scene drawn
+from the seed; "video" or "video-truth", a recording of a person (``view_core.video_prior``: ``config.video``, or
+the trial's own recording of (task, clutter, seed), kept in the cache's ``RecordingCache``), the robot reset to
+the recording's ``scene.json``.
 """
 
 from __future__ import annotations
@@ -18,19 +23,31 @@ import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from pathlib import Path
 from typing import Any, get_args
 
 import numpy as np
 
+from view_core.camera_observer import CameraObserver, CameraObserverConfig
 from view_core.config import LearnConfig
+from view_core.demo_record import HumanDemo
 from view_core.errors import ConfigError, PluginContractError, ShapeError
-from view_core.interfaces import Compressor, Demonstrator, ExplorationProblem, Explorer, Residual, Robot
+from view_core.interfaces import (
+    Compressor,
+    Demonstrator,
+    ExplorationProblem,
+    Explorer,
+    ObjectDetector,
+    Residual,
+    Robot,
+)
 from view_core.model import Demonstration, Feedback, ObjectTrack, Phase, Plan, Prior, RolloutResult, Scene, Subtask
 from view_core.noise import make_noise
 from view_core.registry import Registry
 from view_core.reward import RewardModel
 from view_core.split import split_prior
 from view_core.tasks import judge
+from view_core.video_prior import RecordingCache, VideoPriorKind, video_demonstration
 
 __all__ = ["DemoCache", "RolloutRecord", "TrialResult", "load_plugins", "observed", "prepare_prior", "run_trial"]
 
@@ -42,7 +59,10 @@ class RolloutRecord:
     """One executed rollout, for learning curves.
 
     rewards: per waypoint of the explored subtask's plan; score: their mean over the waypoints after the start (the
-    start never moves the object, so it carries no signal); positions_m: the executed plan's waypoints, metres.
+    start never moves the object, so it carries no signal); positions_m: the executed plan's waypoints, metres;
+    holding_grasp: the explorer's grasp signal at the row after the grasp. With the camera observer also
+    holding_physics (the simulator's holding there, for evaluation: how often the two disagree) and occluded_rows
+    (waypoints where the camera did not see the object).
     """
 
     index: int
@@ -56,6 +76,8 @@ class RolloutRecord:
     object_lost: bool
     sim_steps: int
     wall_s: float
+    holding_physics: bool | None = None
+    occluded_rows: int = 0
 
     def __post_init__(self) -> None:
         if self.phase not in PHASES:
@@ -213,11 +235,13 @@ class DemoCache:
     Entries are keyed weakly by the robot object, so a closed world's entries go with it; ``size`` is per robot.
     """
 
-    def __init__(self, size: int = 32) -> None:
+    def __init__(self, size: int = 32, *, recordings: RecordingCache | None = None) -> None:
         if size < 1:
             raise ConfigError(f"DemoCache.size: expected >= 1, got {size}", key="size")
         self.size = size
         self.hits = 0
+        #: where trials with a video prior and no recording of their own keep the recordings they make
+        self.recordings = recordings if recordings is not None else RecordingCache()
         self._by_robot: weakref.WeakKeyDictionary[Any, OrderedDict[str, tuple[Scene, Demonstration]]]
         self._by_robot = weakref.WeakKeyDictionary()
 
@@ -246,8 +270,11 @@ def _demonstration(
     rng_scene: np.random.Generator,
     rng_demo: np.random.Generator,
     demos: DemoCache | None,
+    registry: Registry,
 ) -> tuple[Scene, Demonstration]:
     """The trial's scene and demonstration, recorded on ``world`` or taken from ``demos`` (identical either way)."""
+    if config.prior != "scripted":
+        return _video_demonstration(world, config, seed, demos, registry)
     if not isinstance(world, Demonstrator):
         raise ConfigError(
             f"robot {config.robot!r} cannot record demonstrations; learn needs a simulated world", key="robot"
@@ -262,6 +289,88 @@ def _demonstration(
     if demos is not None:
         demos.put(world, key, (scene, demo))
     return scene, demo
+
+
+def _video_demonstration(
+    world: Robot, config: LearnConfig, seed: int, demos: DemoCache | None, registry: Registry
+) -> tuple[Scene, Demonstration]:
+    """The demonstration of a video prior (``view_core.video_prior``): from ``config.video``, or from the trial's
+    own recording of (task, clutter, seed), made once per robot configuration in the cache's ``RecordingCache``.
+    """
+    robot_key = json.dumps([config.robot, config.robot_params], sort_keys=True, default=str)
+    fields_used = {
+        k: getattr(config, k)
+        for k in (
+            "prior",
+            "video",
+            "clutter",
+            "hand_detector",
+            "hand_detector_params",
+            "object_detector",
+            "object_detector_params",
+            "extraction_params",
+        )
+    }
+    key = json.dumps([config.task, robot_key, fields_used, None if config.video else seed], sort_keys=True, default=str)
+    hit = demos.get(world, key) if demos is not None else None
+    if hit is not None:
+        return hit
+    if config.video is not None:
+        folder = Path(config.video)
+    else:
+        cache = demos.recordings if demos is not None else RecordingCache()
+        folder = cache.get(world, robot_key, HumanDemo(task=config.task, clutter=config.clutter, seed=seed))
+    extraction: dict[str, Any] = {
+        "hand_detector": config.hand_detector,
+        "hand_params": config.hand_detector_params,
+        "object_detector": config.object_detector,
+        "object_params": config.object_detector_params,
+    }
+    if config.prior == "video":
+        from view_core.prior_extract import PriorExtractionConfig
+
+        try:
+            extraction["config"] = PriorExtractionConfig(**config.extraction_params)
+        except ValueError as exc:
+            raise ConfigError(f"LearnConfig.extraction_params: {exc}", key="extraction_params") from exc
+    kind: VideoPriorKind = "video" if config.prior == "video" else "video-truth"
+    demo = video_demonstration(
+        folder,
+        kind,
+        task=config.task,
+        robot_camera=world.camera,
+        extraction=extraction,
+        registry=registry,
+    )
+    if demos is not None:
+        demos.put(world, key, (demo.scene, demo))
+    return demo.scene, demo
+
+
+def _camera_parts(config: LearnConfig, registry: Registry) -> tuple[ObjectDetector, CameraObserverConfig] | None:
+    """The object detector and settings of ``observer = "camera"`` (None for "state"), created before any
+    demonstration or recording so that a bad name or value fails at once.
+    """
+    if config.observer != "camera":
+        return None
+    try:
+        settings = CameraObserverConfig(**config.observer_params)
+    except ValueError as exc:
+        raise ConfigError(f"LearnConfig.observer_params: {exc}", key="observer_params") from exc
+    detector = registry.create("object_detectors", config.object_detector, **config.object_detector_params)
+    return detector, settings
+
+
+def _camera_observer(
+    parts: tuple[ObjectDetector, CameraObserverConfig] | None, config: LearnConfig, world: Robot, prior: Prior
+) -> CameraObserver | None:
+    """The camera observer of the prior's tag, or None for ``observer = "state"``."""
+    if parts is None:
+        return None
+    camera = world.camera
+    if camera is None:
+        raise ConfigError(f"observer 'camera': robot {config.robot!r} has no camera", key="observer")
+    return CameraObserver(parts[0], camera, prior.obj.tag, parts[1])
 
 
 def _full_plan(prefix: list[Plan], sub: Subtask, plan: Plan) -> tuple[Plan, int]:
@@ -295,11 +404,12 @@ def run_trial(
     rng_scene, rng_demo = np.random.default_rng(seq_scene), np.random.default_rng(seq_demo)
     rng_noise, rng_object = np.random.default_rng(seq_noise), np.random.default_rng(seq_object)
     compressor, residual = load_plugins(config, registry)
+    camera_parts = _camera_parts(config, registry)
     own_robot = robot is None
     world: Robot = robot if robot is not None else registry.create("robots", config.robot, **config.robot_params)
     try:
         world.connect()
-        scene, demo = _demonstration(world, config, seed, rng_scene, rng_demo, demos)
+        scene, demo = _demonstration(world, config, seed, rng_scene, rng_demo, demos, registry)
         prior, _kept, camera_bias = prepare_prior(config, demo, compressor, residual, rng_noise, rng_object)
         subtasks = split_prior(prior)
         camera = world.camera
@@ -307,6 +417,8 @@ def run_trial(
             unit=config.reward_unit if camera is not None else "m",
             max_px=camera.diagonal_px / 2 if camera is not None else 400.0,
         )
+        observer = _camera_observer(camera_parts, config, world, prior)
+        object_start_m = prior.obj.positions_m[0]  # the object's estimate for choosing the rows to view
         seeds = seq_explore.spawn(len(subtasks))
         prefix: list[Plan] = []
         log: list[RolloutRecord] = []
@@ -328,10 +440,17 @@ def run_trial(
                 plan = explorer.ask()
                 full, start = _full_plan(prefix, sub, plan)
                 world.reset(seed=seed, scene=scene)
-                tr = time.perf_counter()
-                rollout = world.execute(full)
-                seen = observed(rollout, camera_bias)
                 rows = slice(start, start + len(plan))
+                tr = time.perf_counter()
+                occluded = 0
+                if observer is not None:
+                    views = observer.rows_to_view(full, world.home_position_m, object_start_m, world.workspace)
+                    rollout = world.execute(full, waypoint_frames=views.tolist())
+                    observation = observer.observe(rollout, full.gripper)
+                    seen, occluded = observation.rollout, int(observation.occluded[rows].sum())
+                else:
+                    rollout = world.execute(full)
+                    seen = observed(rollout, camera_bias)
                 fb_full = reward.feedback(prior.obj, full, seen)
                 fb = Feedback(
                     plan=plan,
@@ -346,6 +465,7 @@ def run_trial(
                 counts[phase] += 1
                 lost += int(rollout.object_lost)
                 g = sub.grasp_index + 1
+                g_row = min(g, len(fb.holding) - 1)
                 rec = RolloutRecord(
                     index=len(log),
                     subtask=k,
@@ -353,11 +473,13 @@ def run_trial(
                     rewards=[float(r) for r in fb.rewards],
                     score=float(np.mean(fb.rewards[1:])) if len(fb.rewards) > 1 else float(fb.rewards[0]),
                     positions_m=full.positions_m.tolist(),
-                    holding_grasp=bool(fb.holding[min(g, len(fb.holding) - 1)]),
+                    holding_grasp=bool(fb.holding[g_row]),
                     physics_success=bool(last_physics[0]),
                     object_lost=bool(rollout.object_lost),
                     sim_steps=int(rollout.sim_steps),
                     wall_s=time.perf_counter() - tr,
+                    holding_physics=bool(rollout.holding[rows][g_row]) if observer is not None else None,
+                    occluded_rows=occluded,
                 )
                 log.append(rec)
                 if on_rollout is not None:

@@ -349,7 +349,10 @@ class RolloutResult:
     holding: (M,) bool, the gripper holds the object there; object_start_m, object_final_m: (3,) at the
     start and after the plan settled; object_upright: the object's axis is within ~20 deg of vertical at the end;
     object_lost: the object left the workspace (flung, fell off the table) and its track is not trustworthy;
-    frames: (F, H, W, 3) uint8 when rendering was asked for, else None.
+    frames: (F, H, W, 3) uint8 when rendering was asked for, else None; view_rows (K,) int64, strictly increasing
+    rows in [0, M), with waypoint_rgb (K, H, W, 3) uint8 and waypoint_depth_m (K, H, W) float32 (metres along the
+    optical axis, NaN where there is no reading): the robot camera's view on arrival at those waypoints, when asked
+    for (``execute(plan, waypoint_frames=...)``), else None (views without view_rows are of every row).
     """
 
     ee_positions_m: np.ndarray
@@ -363,6 +366,9 @@ class RolloutResult:
     sim_steps: int = 0
     duration_s: float = 0.0
     frames: np.ndarray | None = None
+    view_rows: np.ndarray | None = None
+    waypoint_rgb: np.ndarray | None = None
+    waypoint_depth_m: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -379,6 +385,24 @@ class RolloutResult:
             # pixels may be NaN when the object is out of view; that is data, not an error
             px = as_array("RolloutResult.object_pixels", self.object_pixels, (m, 2), finite=False)
             object.__setattr__(self, "object_pixels", px)
+        if (self.waypoint_rgb is None) != (self.waypoint_depth_m is None):
+            raise ShapeError("RolloutResult: waypoint_rgb and waypoint_depth_m come together (both or neither)")
+        if self.waypoint_rgb is not None and self.waypoint_depth_m is not None:
+            rows = np.arange(m) if self.view_rows is None else np.asarray(self.view_rows)
+            if rows.ndim != 1 or (rows.size and (rows[0] < 0 or rows[-1] >= m or np.any(np.diff(rows) <= 0))):
+                raise ShapeError(f"RolloutResult.view_rows: expected increasing rows in [0, {m}), got {rows.tolist()}")
+            object.__setattr__(self, "view_rows", rows.astype(np.int64))
+            k = rows.shape[0]
+            rgb = np.asarray(self.waypoint_rgb)
+            depth = np.asarray(self.waypoint_depth_m)
+            if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[0] != k or rgb.shape[3] != 3:
+                raise ShapeError(
+                    f"RolloutResult.waypoint_rgb: expected ({k}, H, W, 3) uint8, got {rgb.shape} {rgb.dtype}"
+                )
+            if depth.shape != rgb.shape[:3]:
+                raise ShapeError(f"RolloutResult.waypoint_depth_m: expected {rgb.shape[:3]}, got {depth.shape}")
+        elif self.view_rows is not None:
+            raise ShapeError("RolloutResult.view_rows: given without waypoint views")
 
     def __len__(self) -> int:
         return int(self.ee_positions_m.shape[0])

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from view_core.cli_args import plugin_params
 from view_core.errors import ConfigError
 from view_core.prior_extract import PriorExtraction, anchor_boxes
 
@@ -160,25 +161,12 @@ def _print(res: PriorExtraction) -> None:
         w(f"  {i:5d} {float(t):7.3f}  ({uv[0]:7.1f}, {uv[1]:7.1f})  {_fmt(p)}{flag}\n")
 
 
-def _plugin_params(option: str, text: str | None) -> dict[str, Any]:
-    """The JSON object given to ``option`` as a dict ({} when not given); ConfigError naming the option otherwise."""
-    if text is None:
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{option}: not JSON ({exc}): {text!r}", key=option) from exc
-    if not isinstance(value, dict):
-        raise ConfigError(f"{option}: expected a JSON object of parameters, got {text!r}", key=option)
-    return value
-
-
 def _cmd_extract(args: argparse.Namespace) -> int:
     from view_core.prior_extract import extract_prior
     from view_core.registry import Registry
 
     registry = Registry()
-    hand_params = _plugin_params("--hand-detector-params", args.hand_detector_params)
+    hand_params = plugin_params("--hand-detector-params", args.hand_detector_params)
     # checked before the recording is read, so a bad parameter fails at once, naming the plugin and the field
     registry.validate("hand_detectors", args.hand_detector, hand_params, where="--hand-detector-params")
     res = extract_prior(

@@ -8,9 +8,16 @@ per-frame flags. Detectors and the compressor are plugins, created through the `
 Per frame (one pass, one frame in memory at a time):
 
 1. Hand: the hand detector's most confident hand (box, wrist pixel). The wrist in 3-D is the wrist pixel
-   deprojected with ``depth_at(depth, wrist, radius_px=depth_radius_px)`` (holes are never 0 m) through the
-   recording's camera (intrinsics, ``base_from_camera``). No hand: flagged ``hand_missing``; a hand without depth:
-   flagged ``hand_no_depth``; both are interpolated linearly in time (held at the ends), never dropped.
+   deprojected through the recording's camera (intrinsics, ``base_from_camera``) at a depth read by
+   ``wrist_depth_rule``: ``"back_surface"`` (default) the farthest surface around the pixel
+   (``back_surface_depth``: a window of ``back_radius`` times the hand box's smaller side, the depths within
+   ``back_tol_m`` of its ``back_quantile``, a plane fitted to them read at the pixel), then moved ``palm_depth_m``
+   further along the viewing ray: a palm facing the camera is behind what it holds (and its fingers), and the
+   wrist (the palm's centre) is half the palm's thickness behind its visible surface (1.3 cm: the simulated
+   glove's; a real user measures their glove). ``"surface"``: ``depth_at(depth, wrist,
+   radius_px=depth_radius_px)`` (holes are never 0 m) at the pixel itself. No hand: flagged ``hand_missing``; a
+   hand without depth: flagged ``hand_no_depth``; both are interpolated linearly in time (held at the ends),
+   never dropped.
 2. Objects: the object detector on the whole frame; one detection per name (the most confident, or with several,
    the one nearest that name's last pixel). Its pixel is the detection's centroid (box centre without one); its
    depth the median of the valid depths under its mask (``depth_at`` at the pixel without a mask); its 3-D point the
@@ -35,6 +42,16 @@ Contact (the demonstrator touches an object), per object name, from proximity an
   position relative to the object (wrist minus object point) stays within ``grip_tol_m`` of what it was at the
   motion's first (last) frame: a holding hand keeps its place on the object while both are still, before the lift and
   after the put-down; an approaching or retreating hand does not. Frames without both points extend it too;
+- motion timing (``contact_timing = "motion"``, the default): onset is then moved to the object's motion onset in
+  the image, the frame after the last one (walking back from the 3-D motion's first frame) whose pixel is within
+  ``still_px`` (0.75 px) of its rest pixel before the run; release to its motion end, the frame before the first
+  one (from the 3-D motion's last frame) within ``still_px`` of its rest pixel after the run. The 2-D track is
+  far less noisy than depth; a grasp completes as the object starts to move and a release begins as it stops (a
+  hand that closes or opens on a still object is not yet, or no longer, holding it). Kept: the grip extension at
+  a video's first or last frame (a hand still holding then). Measured on simulated demonstrations
+  (``benchmarks/video_prior.py``): onset -1 to +2 frames, release 0 to +1; the grip extension alone was 9-10
+  frames early at onset and 2-8 late at a release. A hand that holds an object still before lifting it is
+  counted from the lift: ``"grip"`` keeps the grip extension for such videos;
 - minimum duration: a contact shorter than ``min_contact_s`` is dropped.
 
 The contact channel is the union over names; ``gripper`` (the robot's command) is ``contact`` as 0/1.
@@ -67,7 +84,14 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from view_core.errors import RecordingError, ShapeError
-from view_core.interfaces import Compressor, HandDetection, HandDetector, ObjectDetection, ObjectDetector
+from view_core.interfaces import (
+    Compressor,
+    HandDetection,
+    HandDetector,
+    ObjectDetection,
+    ObjectDetector,
+    detect_in_frame,
+)
 from view_core.model import Camera, ObjectTrack, Prior, Trajectory
 from view_core.params import Params
 from view_core.recording import Recording, depth_at, open_recording
@@ -82,6 +106,7 @@ __all__ = [
     "contact_from_gaps",
     "interpolate_missing",
     "visible_width_m",
+    "back_surface_depth",
     "behind_surface",
     "extract_prior",
 ]
@@ -99,6 +124,13 @@ class PriorExtractionConfig(Params):
     grip_tol_m: float = Field(
         0.01, ge=0, le=1.0, description="how far the wrist may move on the object and still hold it, m"
     )
+    contact_timing: Literal["motion", "grip"] = Field(
+        "motion",
+        description="onset and release: the object's motion onset and end in the image, or the grip extension",
+    )
+    still_px: float = Field(
+        0.75, gt=0, le=100.0, description="the object's pixel within this of its rest pixel is still, px"
+    )
     min_contact_s: float = Field(0.15, ge=0, le=60.0, description="shorter contacts are dropped, s")
     anchor_scales: tuple[float, ...] = Field(
         (1.0, 1.5, 2.0, 3.0), min_length=1, description="anchor box sizes, in hand box sizes"
@@ -109,9 +141,21 @@ class PriorExtractionConfig(Params):
         "centre_behind_surface",
         description="an object's 3-D point: its visible surface, or its centre half its visible width (m) behind it",
     )
-    wrist_depth_rule: Literal["centre_behind_surface", "surface"] = Field(
-        "surface",
-        description="the wrist: the hand's visible surface, or half the hand box's visible width (m) behind it",
+    wrist_depth_rule: Literal["back_surface", "centre_behind_surface", "surface"] = Field(
+        "back_surface",
+        description="the wrist's depth: the farthest surface around its pixel (a held object is in front of the "
+        "palm), the surface at its pixel, or that moved half the hand box's visible width (m) behind",
+    )
+    back_radius: float = Field(
+        0.25, gt=0, le=2.0, description="back_surface: window radius around the wrist, in hand box sides (smaller)"
+    )
+    back_quantile: float = Field(0.97, gt=0, le=1, description="back_surface: the window's back surface depth quantile")
+    back_tol_m: float = Field(0.02, gt=0, le=1.0, description="back_surface: depths this near that quantile are it, m")
+    palm_depth_m: float = Field(
+        0.013,
+        ge=0,
+        le=0.2,
+        description="back_surface: the wrist lies this far behind the surface seen, along the ray, m (calibrated)",
     )
 
     @model_validator(mode="after")
@@ -266,17 +310,62 @@ def _holds(rel: np.ndarray, ref: np.ndarray, tol_m: float) -> bool:
     return bool(not np.all(np.isfinite(rel)) or np.linalg.norm(rel - ref) <= tol_m)
 
 
+def _still_frame(pixels: np.ndarray, rest: np.ndarray | None, frames: range, still_px: float) -> int | None:
+    """The first of ``frames`` whose pixel is known and within ``still_px`` of ``rest``, or None."""
+    if rest is None:
+        return None
+    for i in frames:
+        if np.all(np.isfinite(pixels[i])) and float(np.linalg.norm(pixels[i] - rest)) < still_px:
+            return i
+    return None
+
+
+def _motion_bounds(
+    pixels_px: np.ndarray,
+    run: tuple[int, int],
+    core: tuple[int, int],
+    grip: tuple[int, int],
+    n: int,
+    cfg: PriorExtractionConfig,
+) -> tuple[int, int]:
+    """Onset and release from the object's pixel track (module docstring), given the near run, the motion core
+    and the grip extension (first, last frames).
+    """
+    px = np.asarray(pixels_px, dtype=np.float64)
+    (a, b), (core_first, core_last), (first, last) = run, core, grip
+    seen = np.flatnonzero(np.all(np.isfinite(px[a : b + 1]), axis=1)) + a
+    start = _rest(px, np.arange(max(0, a - cfg.rest_frames + 1), a + 1))
+    if start is None and seen.size:
+        start = _rest(px, seen[: cfg.rest_frames])
+    end = _rest(px, np.arange(b, min(n, b + cfg.rest_frames)))
+    if end is None and seen.size:
+        end = _rest(px, seen[-cfg.rest_frames :])
+    if first > 0:  # a hand already on the object when the video starts keeps its grip extension
+        still = _still_frame(px, start, range(core_first, a - 1, -1), cfg.still_px)
+        if still is not None:
+            first = min(still + 1, core_first)
+    if last < n - 1:  # a hand still on the object when the video ends keeps it
+        still = _still_frame(px, end, range(core_last, b + 1), cfg.still_px)
+        if still is not None:
+            last = max(still - 1, core_last)
+    return first, last
+
+
 def contact_from_gaps(
     times_s: np.ndarray,
     gap_m: np.ndarray,
     positions_m: np.ndarray,
     wrist_m: np.ndarray,
     config: PriorExtractionConfig,
+    *,
+    pixels_px: np.ndarray | None = None,
 ) -> list[tuple[int, int]]:
     """The contact intervals (first, last frame, inclusive) with one object, by the module docstring's rule.
 
     times_s: (N,) seconds; gap_m: (N,) wrist-to-object distance, metres, NaN where unknown; positions_m: (N, 3) the
-    object's 3-D point, NaN where unseen; wrist_m: (N, 3) the wrist, NaN where unknown.
+    object's 3-D point, NaN where unseen; wrist_m: (N, 3) the wrist, NaN where unknown; pixels_px: (N, 2) the
+    object's pixel, NaN where unseen: with it, onset and release are the object's motion onset and end in the image
+    (``still_px``); without it, the grip extension alone.
     """
     t = np.asarray(times_s, dtype=np.float64)
     gap = np.asarray(gap_m, dtype=np.float64)
@@ -322,6 +411,8 @@ def contact_from_gaps(
                 last += 1
         else:
             first, last = a, b
+        if pixels_px is not None:
+            first, last = _motion_bounds(pixels_px, (a, b), (core_first, core_last), (first, last), n, cfg)
         if t[last] - t[first] + 1e-9 >= cfg.min_contact_s:
             found.append((first, last))
     return found
@@ -362,6 +453,41 @@ def visible_width_m(camera: Camera, box_px: np.ndarray, depth_m: float) -> float
     """The smaller of a box's (x0, y0, x1, y1) width and height at ``depth_m``, in metres (pinhole: px * z / f)."""
     b = np.asarray(box_px, dtype=np.float64).reshape(4)
     return float(min((b[2] - b[0]) * depth_m / camera.fx_px, (b[3] - b[1]) * depth_m / camera.fy_px))
+
+
+def back_surface_depth(
+    depth_m: np.ndarray, pixel_px: np.ndarray, *, radius_px: int, quantile: float, tol_m: float
+) -> float:
+    """The depth, m, at ``pixel_px`` (2,) (u, v) of the farthest surface in the square window of ``radius_px``
+    around it (NaN with no valid depth there); depth_m: (H, W) metres, NaN holes.
+
+    The back surface is the window's valid depths within ``tol_m`` of their ``quantile``; a plane
+    ``d = a + b (u - u0) + c (v - v0)`` is fitted to those pixels by least squares and read at the pixel (``a``), so
+    a surface seen at a slant, or only on one side of the pixel, still gives the depth at the pixel itself; with
+    fewer than 6 pixels, or pixels on one line, their median.
+    """
+    h, w = depth_m.shape
+    u0, v0 = float(pixel_px[0]), float(pixel_px[1])
+    cu, cv = int(np.floor(u0)), int(np.floor(v0))
+    x0, x1 = max(cu - radius_px, 0), min(cu + radius_px + 1, w)
+    y0, y1 = max(cv - radius_px, 0), min(cv + radius_px + 1, h)
+    if x1 <= x0 or y1 <= y0:
+        return float("nan")
+    win = depth_m[y0:y1, x0:x1]
+    ok = np.isfinite(win)
+    if not ok.any():
+        return float("nan")
+    ref = float(np.quantile(win[ok], quantile))
+    with np.errstate(invalid="ignore"):
+        keep = ok & (np.abs(win - ref) <= tol_m)
+    rows, cols = np.nonzero(keep)
+    z = win[keep].astype(np.float64)
+    if z.size >= 6:
+        a = np.stack([np.ones(z.size), cols + x0 + 0.5 - u0, rows + y0 + 0.5 - v0], axis=1)
+        coef, _, rank, _ = np.linalg.lstsq(a, z, rcond=None)
+        if rank == 3:
+            return float(np.clip(coef[0], z.min() - tol_m, z.max() + tol_m))
+    return float(np.median(z))
 
 
 def behind_surface(camera: Camera, point_m: np.ndarray, distance_m: float) -> np.ndarray:
@@ -417,7 +543,7 @@ def _check_hand(owner: str, det: Any) -> HandDetection | None:
     if det is None:
         return None
     if not isinstance(det, HandDetection):
-        raise ShapeError(f"{owner}.detect returned {type(det).__name__}, expected a HandDetection or None")
+        raise ShapeError(f"{owner}.detect_frame returned {type(det).__name__}, expected a HandDetection or None")
     return det
 
 
@@ -427,19 +553,34 @@ def _measure(rec: Recording, hands: HandDetector, objects: ObjectDetector, cfg: 
     last_px: dict[str, np.ndarray] = {}
     for frame in rec:
         i = frame.index
-        hand = _check_hand(type(hands).__name__, hands.detect(frame.rgb))
+        hand = _check_hand(type(hands).__name__, detect_in_frame(hands, frame))
         if hand is not None:
-            tr.hand_box[i] = np.asarray(hand.box_px, dtype=np.float64)
+            box = tr.hand_box[i] = np.asarray(hand.box_px, dtype=np.float64)
             wrist = np.asarray(hand.wrist_px, dtype=np.float64).reshape(2)
             tr.wrist_px[i] = wrist
-            d = depth_at(frame.depth_m, wrist[None, :], radius_px=cfg.depth_radius_px)
+            if cfg.wrist_depth_rule == "back_surface":
+                d = np.array(
+                    [
+                        back_surface_depth(
+                            frame.depth_m,
+                            wrist,
+                            radius_px=max(1, round(cfg.back_radius * float(np.min(box[2:] - box[:2])))),
+                            quantile=cfg.back_quantile,
+                            tol_m=cfg.back_tol_m,
+                        )
+                    ]
+                )
+            else:
+                d = depth_at(frame.depth_m, wrist[None, :], radius_px=cfg.depth_radius_px)
             if np.isfinite(d[0]):
                 tr.wrist_m[i] = camera.deproject(wrist[None, :], d)[0]
                 if cfg.wrist_depth_rule == "centre_behind_surface":
                     half = visible_width_m(camera, tr.hand_box[i], float(d[0])) / 2
                     tr.wrist_m[i] = behind_surface(camera, tr.wrist_m[i], half)
+                elif cfg.wrist_depth_rule == "back_surface":
+                    tr.wrist_m[i] = behind_surface(camera, tr.wrist_m[i], cfg.palm_depth_m)
         by_name: dict[str, list[ObjectDetection]] = {}
-        for det in objects.detect(frame.rgb):
+        for det in detect_in_frame(objects, frame):
             by_name.setdefault(det.tag, []).append(det)
         for name, dets in by_name.items():
             det = _choose(dets, last_px.get(name))
@@ -469,7 +610,7 @@ def _count_tags(
     frames = [int(i) for i in np.flatnonzero(contact) if np.all(np.isfinite(hand_box[i]))]
     cam = rec.camera
     for i in frames:
-        rgb = rec.color(i)
+        frame = rec.frame(i)
         for x0, y0, x1, y1 in anchor_boxes(
             hand_box[i],
             scales=cfg.anchor_scales,
@@ -477,9 +618,8 @@ def _count_tags(
             width_px=cam.width_px,
             height_px=cam.height_px,
         ):
-            crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
             seen: dict[str, float] = {}
-            for det in objects.detect(crop):
+            for det in detect_in_frame(objects, frame.crop(int(x0), int(y0), int(x1), int(y1))):
                 seen[det.tag] = max(seen.get(det.tag, 0.0), float(det.score))
             for name, score in seen.items():
                 counts[name] = counts.get(name, 0) + 1
@@ -532,7 +672,14 @@ def extract_prior(
     contact = np.zeros(n, dtype=bool)
     intervals: list[ContactInterval] = []
     for name, o in sorted(tr.objects.items()):
-        for first, last in contact_from_gaps(times, o["gap"], o["point"], tr.wrist_m, cfg):
+        for first, last in contact_from_gaps(
+            times,
+            o["gap"],
+            o["point"],
+            tr.wrist_m,
+            cfg,
+            pixels_px=o["pixel"] if cfg.contact_timing == "motion" else None,
+        ):
             contact[first : last + 1] = True
             intervals.append(ContactInterval(first=first, last=last, name=name))
     if not contact.any():

@@ -7,6 +7,7 @@ A recording is a folder::
       color/000000.png        frame 0, 8-bit RGB (3 channels), W x H
       depth/000000.png        frame 0, 16-bit single channel, W x H: depth along the optical axis in units of
       ...                     ``depth_scale_m`` metres (default 0.001: millimetres); 0 = no reading (a hole)
+      segmentation/000000.png optional (simulated recordings only): 16-bit single channel, W x H, label ids
 
 ``recording.json`` (JSON, NaN and Infinity refused)::
 
@@ -16,9 +17,19 @@ A recording is a folder::
      "intrinsics": {"fx_px": ..., "fy_px": ..., "cx_px": ..., "cy_px": ...},   pinhole, OpenCV axes
      "base_from_camera": [[...4...] x 4],      camera-to-robot-base rigid transform (Camera.world_from_camera)
      "depth_scale_m": 0.001,                   metres per depth unit, > 0
-     "provenance": {...}}                      free-form JSON object: who or what recorded it, when, with what
+     "provenance": {...},                      free-form JSON object: who or what recorded it, when, with what
+     "segmentation_labels": {"1": "hand", ...}}   optional: label id -> name, ids 1..K, all named
 
-Frame ``i``'s files are ``color/{i:06d}.png`` and ``depth/{i:06d}.png``. Pixel (u, v) is column u, row v.
+Frame ``i``'s files are ``color/{i:06d}.png``, ``depth/{i:06d}.png`` (and ``segmentation/{i:06d}.png``). Pixel
+(u, v) is column u, row v.
+
+Segmentation (simulator truth). A simulator knows which object every pixel shows; a camera does not. A recording
+made in simulation may carry that as a third stream: per frame a 16-bit label image, 0 where no labelled thing
+is seen, else an id that ``segmentation_labels`` names. The names are the objects' palette labels (``cup``,
+``orange``, ...: several objects may share one, each with its own id), ``hand`` (the demonstrator's glove and
+fingers) and ``hand_palm`` (the glove's palm, whose centre is the simulated wrist). The stream exists exactly when
+the sidecar has ``segmentation_labels``. Only the ``sim-truth`` detectors read it, for ablations (the method on a
+real video has no such thing); real recordings never carry it.
 
 Depth holes. A 0 in a depth PNG means "no reading" (a sensor hole, or a point beyond the 16-bit range when it
 was written). It is never read as 0 m: ``Frame.depth_m`` holds NaN there. ``fill_depth_holes`` fills each hole
@@ -28,9 +39,10 @@ median of the valid pixels nearest to it). Callers decide what a NaN that remain
 interpolate over time and flag it).
 
 Errors. Opening checks the sidecar (format, version, every field's type and value, finite numbers, increasing
-times, positive intrinsics, a rigid 4 x 4 extrinsic, that every frame's two files exist); reading a frame checks
-that its files decode, their size matches the sidecar's, the colour PNG has 3 channels of 8 bits and the depth PNG
-one channel of 16 bits. Each failure raises ``RecordingError`` naming the file and, where there is one, the frame.
+times, positive intrinsics, a rigid 4 x 4 extrinsic, segmentation labels numbered 1..K with non-empty names, that
+every frame's files exist); reading a frame checks that its files decode, their size matches the sidecar's, the
+colour PNG has 3 channels of 8 bits, the depth and segmentation PNGs one channel of 16 bits, and no segmentation id
+exceeds K. Each failure raises ``RecordingError`` naming the file and, where there is one, the frame.
 
 Frames are read one at a time (``Recording.frame(i)``, iteration): a video is never held in memory whole. PNG
 encoding uses OpenCV (``cv2``), imported only when a frame is read or written ("pip install 'viewil[vision]'").
@@ -44,7 +56,7 @@ import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import ModuleType
+from types import MappingProxyType, ModuleType
 from typing import Any
 
 import numpy as np
@@ -62,8 +74,12 @@ __all__ = [
     "Recording",
     "RecordingWriter",
     "open_recording",
+    "HAND_LABEL",
+    "HAND_PALM_LABEL",
     "color_name",
     "depth_name",
+    "segmentation_name",
+    "check_segmentation_labels",
     "fill_depth_holes",
     "depth_at",
 ]
@@ -75,6 +91,12 @@ SIDECAR = "recording.json"
 DEFAULT_DEPTH_SCALE_M = 0.001
 COLOR_DIR = "color"
 DEPTH_DIR = "depth"
+SEGMENTATION_DIR = "segmentation"
+#: segmentation names of the demonstrator's hand (glove and fingers) and of its palm (whose centre is the wrist)
+HAND_LABEL = "hand"
+HAND_PALM_LABEL = "hand_palm"
+#: the largest segmentation id a 16-bit label image holds
+_MAX_LABEL_ID = int(np.iinfo(np.uint16).max)
 #: a rotation whose R^T R differs from I by more than this is not a rigid transform
 _RIGID_TOL = 1e-4
 
@@ -99,14 +121,68 @@ def depth_name(index: int) -> str:
     return f"{DEPTH_DIR}/{index:06d}.png"
 
 
+def segmentation_name(index: int) -> str:
+    """Frame ``index``'s segmentation file (simulated recordings only), relative to the recording folder."""
+    return f"{SEGMENTATION_DIR}/{index:06d}.png"
+
+
+_NO_LABELS: Mapping[int, str] = MappingProxyType({})
+
+
 @dataclass(frozen=True, kw_only=True)
 class Frame:
-    """One RGB-D frame. rgb: (H, W, 3) uint8; depth_m: (H, W) float32 metres along the optical axis, NaN at holes."""
+    """One RGB-D frame. rgb: (H, W, 3) uint8; depth_m: (H, W) float32 metres along the optical axis, NaN at holes.
+
+    segmentation: (H, W) uint16 label ids, 0 = nothing (simulator truth, module docstring), or None where the
+    recording has none; segmentation_labels: id -> name of those ids (empty without a segmentation).
+    """
 
     index: int
     time_s: float
     rgb: np.ndarray
     depth_m: np.ndarray
+    segmentation: np.ndarray | None = None
+    segmentation_labels: Mapping[int, str] = field(default_factory=lambda: _NO_LABELS)
+
+    def __post_init__(self) -> None:
+        rgb, depth, seg = np.asarray(self.rgb), np.asarray(self.depth_m), self.segmentation
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or depth.shape != rgb.shape[:2]:
+            raise ShapeError(f"Frame: rgb expected (H, W, 3) and depth_m (H, W), got {rgb.shape} and {depth.shape}")
+        if seg is not None and np.shape(seg) != rgb.shape[:2]:
+            raise ShapeError(f"Frame: segmentation expected shape {rgb.shape[:2]}, got {np.shape(seg)}")
+
+    @property
+    def width_px(self) -> int:
+        """W, the image's width in pixels."""
+        return int(self.rgb.shape[1])
+
+    @property
+    def height_px(self) -> int:
+        """H, the image's height in pixels."""
+        return int(self.rgb.shape[0])
+
+    def crop(self, x0: int, y0: int, x1: int, y1: int) -> Frame:
+        """Columns x0..x1-1 and rows y0..y1-1 (pixel edges, as detection boxes are) of every array, copied, as a Frame
+        with the same index, time and labels; a detector's pixels in it are relative to (x0, y0).
+        """
+        edges = (x0, y0, x1, y1)
+        if any(isinstance(v, bool) or not isinstance(v, int | np.integer) for v in edges):
+            raise ShapeError(f"Frame.crop: expected integer pixel edges x0, y0, x1, y1, got {edges!r}")
+        x0, y0, x1, y1 = (int(v) for v in edges)
+        if not (0 <= x0 < x1 <= self.width_px and 0 <= y0 < y1 <= self.height_px):
+            raise ShapeError(
+                f"Frame.crop: ({x0}, {y0}, {x1}, {y1}) is not a non-empty box inside the "
+                f"{self.width_px} x {self.height_px} (W x H) frame"
+            )
+        seg = self.segmentation
+        return Frame(
+            index=self.index,
+            time_s=self.time_s,
+            rgb=np.ascontiguousarray(self.rgb[y0:y1, x0:x1]),
+            depth_m=np.ascontiguousarray(self.depth_m[y0:y1, x0:x1]),
+            segmentation=None if seg is None else np.ascontiguousarray(seg[y0:y1, x0:x1]),
+            segmentation_labels=self.segmentation_labels,
+        )
 
 
 # the sidecar -------------------------------------------------------------------------------------------------------
@@ -159,6 +235,29 @@ def _check_extrinsic(sidecar: Path, value: Any) -> np.ndarray:
     return T
 
 
+def check_segmentation_labels(labels: Any, *, where: str) -> dict[int, str]:
+    """``labels`` (id -> name, ids int or decimal str) as {int: str} with ids exactly 1..K and non-empty names, or
+    ValueError saying what is wrong (``where`` names the owner in the message).
+    """
+    if not isinstance(labels, Mapping) or not labels:
+        raise ValueError(f"{where}: expected a non-empty object of label id -> name, got {labels!r}")
+    out: dict[int, str] = {}
+    for key, name in labels.items():
+        text = str(key)
+        digits = text.isascii() and text.isdigit() and str(int(text)) == text
+        ok = (isinstance(key, int) and not isinstance(key, bool)) or (isinstance(key, str) and digits)
+        if not ok or not 1 <= int(text) <= _MAX_LABEL_ID:
+            raise ValueError(f"{where}: label id {key!r} is not an integer in 1-{_MAX_LABEL_ID}")
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{where}: label {key!r} has the name {name!r}, expected a non-empty string")
+        if int(text) in out:
+            raise ValueError(f"{where}: label id {int(text)} is given twice")
+        out[int(text)] = name
+    if sorted(out) != list(range(1, len(out) + 1)):
+        raise ValueError(f"{where}: label ids must be 1..{len(out)}, each once, got {sorted(out)}")
+    return dict(sorted(out.items()))
+
+
 def _parse_sidecar(sidecar: Path) -> dict[str, Any]:
     try:
         text = sidecar.read_text(encoding="utf-8")
@@ -187,7 +286,7 @@ def _parse_sidecar(sidecar: Path) -> dict[str, Any]:
     return data
 
 
-def _read_meta(root: Path) -> tuple[Camera, np.ndarray, float, dict[str, Any]]:
+def _read_meta(root: Path) -> tuple[Camera, np.ndarray, float, dict[str, Any], Mapping[int, str]]:
     sidecar = root / SIDECAR
     data = _parse_sidecar(sidecar)
     n = _integer(sidecar, "n_frames", data["n_frames"], minimum=1)
@@ -205,12 +304,20 @@ def _read_meta(root: Path) -> tuple[Camera, np.ndarray, float, dict[str, Any]]:
     provenance = data.get("provenance", {})
     if not isinstance(provenance, dict):
         raise RecordingError(f"provenance: expected a JSON object, got {provenance!r}", path=sidecar)
+    labels: Mapping[int, str] = _NO_LABELS
+    if "segmentation_labels" in data:
+        try:
+            checked = check_segmentation_labels(data["segmentation_labels"], where="segmentation_labels")
+            labels = MappingProxyType(checked)
+        except ValueError as exc:
+            raise RecordingError(str(exc), path=sidecar) from None
+    names = (color_name, depth_name, segmentation_name) if labels else (color_name, depth_name)
     for i in range(n):
-        for name in (color_name(i), depth_name(i)):
-            if not (root / name).is_file():
-                raise RecordingError("missing frame file", path=root / name, frame=i)
+        for name_of in names:
+            if not (root / name_of(i)).is_file():
+                raise RecordingError("missing frame file", path=root / name_of(i), frame=i)
     camera = Camera(width_px=width, height_px=height, fx_px=fx, fy_px=fy, cx_px=cx, cy_px=cy, world_from_camera=T)
-    return camera, times, scale, provenance
+    return camera, times, scale, provenance, labels
 
 
 # reading -----------------------------------------------------------------------------------------------------------
@@ -218,14 +325,20 @@ class Recording:
     """A recording opened for reading (``open_recording``): the sidecar is checked at once, frames read on demand.
 
     camera: intrinsics and camera pose in the robot base frame; times_s: (N,) seconds, strictly increasing;
-    depth_scale_m: metres per depth unit in the PNGs; provenance: the sidecar's free-form object.
+    depth_scale_m: metres per depth unit in the PNGs; provenance: the sidecar's free-form object;
+    segmentation_labels: id -> name of the segmentation stream (read-only; empty when the recording has none).
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         if not self.path.is_dir():
             raise RecordingError("not a folder: a viewil-rgbd recording is a folder with recording.json", path=path)
-        self.camera, self.times_s, self.depth_scale_m, self.provenance = _read_meta(self.path)
+        self.camera, self.times_s, self.depth_scale_m, self.provenance, self.segmentation_labels = _read_meta(self.path)
+
+    @property
+    def has_segmentation(self) -> bool:
+        """Whether the recording carries the simulator's segmentation stream (module docstring)."""
+        return bool(self.segmentation_labels)
 
     def __len__(self) -> int:
         return int(self.times_s.shape[0])
@@ -287,10 +400,44 @@ class Recording:
         depth[raw == 0] = np.nan
         return depth
 
-    def frame(self, index: int) -> Frame:
-        """Frame ``index`` (0 <= index < N), read from disk now."""
+    def segmentation(self, index: int) -> np.ndarray:
+        """Frame ``index``'s segmentation: (H, W) uint16 label ids (0: nothing). Simulated recordings only."""
         index = self._index(index)
-        return Frame(index=index, time_s=float(self.times_s[index]), rgb=self.color(index), depth_m=self.depth_m(index))
+        if not self.has_segmentation:
+            raise RecordingError(
+                "this recording has no segmentation stream (simulator truth: only simulated recordings carry one)",
+                path=self.path / SIDECAR,
+            )
+        cv2 = _cv2()
+        name = segmentation_name(index)
+        ids = self._decode(name, index, cv2.IMREAD_UNCHANGED)
+        if ids.ndim != 2 or ids.dtype != np.uint16:
+            raise RecordingError(
+                f"expected a 16-bit single-channel label image, got {ids.dtype} with shape {ids.shape}",
+                path=self.path / name,
+                frame=index,
+            )
+        top, k = int(ids.max()), len(self.segmentation_labels)
+        if top > k:
+            v, u = (int(a[0]) for a in np.nonzero(ids == top))
+            raise RecordingError(
+                f"label id {top} at pixel ({u}, {v}) has no name: segmentation_labels names 1..{k}",
+                path=self.path / name,
+                frame=index,
+            )
+        return ids
+
+    def frame(self, index: int) -> Frame:
+        """Frame ``index`` (0 <= index < N), read from disk now (with its segmentation where the recording has one)."""
+        index = self._index(index)
+        return Frame(
+            index=index,
+            time_s=float(self.times_s[index]),
+            rgb=self.color(index),
+            depth_m=self.depth_m(index),
+            segmentation=self.segmentation(index) if self.has_segmentation else None,
+            segmentation_labels=self.segmentation_labels,
+        )
 
     def _index(self, index: int) -> int:
         if isinstance(index, bool) or not isinstance(index, int | np.integer) or not 0 <= index < len(self):
@@ -310,7 +457,8 @@ class RecordingWriter:
 
     path: the folder (created; it must be empty or absent); camera: intrinsics and camera pose in the base frame;
     depth_scale_m: metres per depth unit; provenance: a JSON-serialisable object (who, what, when);
-    png_compression: zlib level 0-9 of the PNGs (lower is faster, larger).
+    png_compression: zlib level 0-9 of the PNGs (lower is faster, larger); segmentation_labels: id -> name (ids
+    1..K) of a simulator's segmentation stream, which every ``write`` then carries; None: no such stream.
     A recording whose writer was never closed has no ``recording.json`` and does not open.
     """
 
@@ -319,6 +467,7 @@ class RecordingWriter:
     depth_scale_m: float = DEFAULT_DEPTH_SCALE_M
     provenance: Mapping[str, Any] = field(default_factory=dict)
     png_compression: int = 3
+    segmentation_labels: Mapping[int, str] | None = None
     _times: list[float] = field(default_factory=list, init=False, repr=False)
     _closed: bool = field(default=False, init=False, repr=False)
 
@@ -332,6 +481,12 @@ class RecordingWriter:
             raise ShapeError(f"RecordingWriter.png_compression: expected 0-9, got {self.png_compression!r}")
         self.provenance = dict(self.provenance)
         json.dumps(self.provenance, allow_nan=False)  # fail now, not at close, on what JSON cannot hold
+        if self.segmentation_labels is not None:
+            try:
+                labels = check_segmentation_labels(self.segmentation_labels, where="segmentation_labels")
+            except ValueError as exc:
+                raise ShapeError(f"RecordingWriter.{exc}") from None
+            self.segmentation_labels = MappingProxyType(labels)
         cam = self.camera
         for name in ("fx_px", "fy_px", "cx_px", "cy_px"):
             v = getattr(cam, name)
@@ -341,12 +496,17 @@ class RecordingWriter:
             raise RecordingError("already exists and is not an empty folder; choose a new one", path=self.path)
         (self.path / COLOR_DIR).mkdir(parents=True, exist_ok=True)
         (self.path / DEPTH_DIR).mkdir(exist_ok=True)
+        if self.segmentation_labels is not None:
+            (self.path / SEGMENTATION_DIR).mkdir(exist_ok=True)
 
     def __len__(self) -> int:
         return len(self._times)
 
-    def write(self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray) -> None:
-        """Append a frame. rgb: (H, W, 3) uint8; depth_m: (H, W) metres; NaN, inf and values <= 0 are holes.
+    def write(
+        self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, segmentation: np.ndarray | None = None
+    ) -> None:
+        """Append a frame. rgb: (H, W, 3) uint8; depth_m: (H, W) metres; NaN, inf and values <= 0 are holes;
+        segmentation: (H, W) integer label ids in 0..K, exactly when the writer has ``segmentation_labels``.
 
         A depth beyond the 16-bit range (65535 x depth_scale_m) is an error rather than a silently clipped value.
         """
@@ -364,27 +524,53 @@ class RecordingWriter:
             raise ShapeError(
                 f"frame {index}: rgb expected ({shape[0]}, {shape[1]}, 3) uint8, got {rgb.shape} {rgb.dtype}"
             )
-        depth = np.asarray(depth_m, dtype=np.float64)
+        depth = np.asarray(depth_m)
         if depth.shape != shape:
             raise ShapeError(f"frame {index}: depth_m expected shape {shape}, got {depth.shape}")
-        valid = np.isfinite(depth) & (depth > 0)
+        # in float64, in place, in as few passes as the rule allows (the writer keeps pace with a renderer): NaN,
+        # inf and values <= 0 are holes (0); a valid reading below one unit is the smallest reading (1), not a hole
         with np.errstate(invalid="ignore"):
-            units = np.where(valid, np.rint(depth / self.depth_scale_m), 0.0)
-        if np.any(units > np.iinfo(np.uint16).max):
-            top = float(np.max(depth[valid]))
+            units = np.divide(depth, self.depth_scale_m, dtype=np.float64)
+            np.nan_to_num(units, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+            positive = units > 0
+            np.rint(units, out=units)
+            np.maximum(units, positive, out=units)
+        if units.size and units.max() > np.iinfo(np.uint16).max:
+            top = float(np.max(depth[np.isfinite(depth)]))
             raise ShapeError(
                 f"frame {index}: depth {top} m exceeds the 16-bit range at depth_scale_m = {self.depth_scale_m} "
                 f"({np.iinfo(np.uint16).max * self.depth_scale_m} m)"
             )
-        units[valid & (units == 0)] = 1  # a valid reading below one unit is the smallest reading, not a hole
         cv2 = _cv2()
+        bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)  # OpenCV writes BGR; it frees the GIL
+        images = [(color_name(index), bgr), (depth_name(index), units.astype(np.uint16))]
+        if self.segmentation_labels is not None or segmentation is not None:
+            images.append((segmentation_name(index), self._label_image(index, shape, segmentation)))
         params = [cv2.IMWRITE_PNG_COMPRESSION, int(self.png_compression)]
-        for name, image in ((color_name(index), rgb[:, :, ::-1]), (depth_name(index), units.astype(np.uint16))):
+        if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV >= 4.10
+            # every row filtered with "Sub" (each byte minus its left neighbour's) instead of libpng's choice among
+            # the five filters per row: on 640 x 480 simulated frames (2026-12-18) the files were within 1% of the
+            # size, encoding 8.8 ms instead of 14.8 (colour), 1.5 instead of 3.3 (depth), 1.2 instead of 4.0 (labels)
+            params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+        for name, image in images:
             ok, buf = cv2.imencode(".png", np.ascontiguousarray(image), params)
             if not ok:  # pragma: no cover - opencv encodes any uint8 / uint16 array
                 raise RecordingError("PNG encoding failed", path=self.path / name, frame=index)
             buf.tofile(self.path / name)
         self._times.append(t)
+
+    def _label_image(self, index: int, shape: tuple[int, int], segmentation: np.ndarray | None) -> np.ndarray:
+        if self.segmentation_labels is None:
+            raise ShapeError(f"frame {index}: a segmentation was given, but the writer has no segmentation_labels")
+        if segmentation is None:
+            raise ShapeError(f"frame {index}: segmentation missing: the writer has segmentation_labels")
+        ids = np.asarray(segmentation)
+        if ids.shape != shape or not np.issubdtype(ids.dtype, np.integer):
+            raise ShapeError(f"frame {index}: segmentation expected {shape} integer ids, got {ids.shape} {ids.dtype}")
+        lo, hi, k = int(ids.min()), int(ids.max()), len(self.segmentation_labels)
+        if lo < 0 or hi > k:
+            raise ShapeError(f"frame {index}: segmentation ids must lie in 0..{k} (0: nothing), got {lo}..{hi}")
+        return ids.astype(np.uint16, copy=False)
 
     def close(self) -> None:
         """Write ``recording.json`` (atomically). Safe to call twice; a recording needs at least one frame."""
@@ -405,6 +591,8 @@ class RecordingWriter:
             "depth_scale_m": self.depth_scale_m,
             "provenance": self.provenance,
         }
+        if self.segmentation_labels is not None:
+            data["segmentation_labels"] = {str(k): v for k, v in self.segmentation_labels.items()}
         tmp = self.path / (SIDECAR + ".tmp")
         tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
         os.replace(tmp, self.path / SIDECAR)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from view_core.params import Params
@@ -39,6 +41,9 @@ class SimConfig(Params):
     settle_s: float = Field(0.25, ge=0, description="hold still after a release's retreat and after the last waypoint")
     carry_clearance_m: float = Field(0.005, ge=0, description="a held cup is carried at least this far above the table")
     hold_force_n: float = Field(1.0, gt=0, description="least normal force on each finger for a pinch to hold")
+    grasp_check_m: float = Field(
+        0.03, ge=0, le=0.2, description="with waypoint views, a closed grasp is lifted this far before its sample"
+    )
     # cup and table
     cup_radius_m: float = Field(0.025, gt=0, lt=0.039, description="the cup's radius (the Panda opens 8 cm)")
     cup_height_m: float = Field(0.10, gt=0, description="the cup's height")
@@ -52,6 +57,10 @@ class SimConfig(Params):
     camera_eye_m: Vec3 = Field((1.25, 0.0, 0.80), description="camera position, base frame")
     camera_target_m: Vec3 = Field((0.5, 0.0, 0.12), description="point the camera looks at, base frame")
     render_hz: float = Field(10.0, gt=0, description="frame rate of execute(render=True)")
+    renderer: Literal["tiny", "auto", "egl"] = Field(
+        "tiny",
+        description="the robot camera's renderer: tiny (CPU), egl (pybullet's EGL plugin), auto (EGL where it loads)",
+    )
     # demonstrations
     demo_hz: float = Field(20.0, gt=0, description="recording rate; must divide the 240 Hz physics rate")
     demo_samples: int = Field(40, ge=20, description="samples per demonstration (room for every segment)")

@@ -5,7 +5,10 @@ script says at every frame) and never pushes anything; a held object follows it 
 (``viewil_sim.human``). Shapes, in the hand's frame (x: along the fingers, y: across the palm, z: the back of the
 hand; the palm faces -z):
 
-- the palm: a 9 x 8.4 x 2.4 cm box, its centre the hand's origin, the ``wrist_m`` that ``truth.json`` records;
+- the palm: a 9 x 8.4 x 2.4 cm box, its centre the hand's origin, the ``wrist_m`` that ``truth.json`` records; on
+  its inside (the face towards -z) a cyan patch (``PALM_RGBA``, 8 x 7.4 cm, 1 mm thick) of a colour of its own, so
+  that a detector can find the palm apart from the fingers (``marker``'s ``wrist_rule = "palm"``): the palm's
+  centre is the patch's, ``PALM_DEPTH_M`` behind its visible surface;
 - four fingers on the palm's front edge, each two capsules (proximal and distal, 1.7 cm thick) on revolute joints
   about y, and a thumb of two capsules under the palm's back half: at ``curl = 0`` they are open (splayed), at
   ``curl = 1`` they wrap an object in front of the palm;
@@ -14,8 +17,9 @@ hand; the palm faces -z):
 In the world (``HAND_ROTATION``) the hand grasps from the side, from behind the object as seen by the camera: palm
 vertical and facing +x (towards the camera), fingers along +y wrapping the object's +y side, the thumb its -y side,
 their tips reaching round to its front, where they hide a little of it; the forearm rises behind, to the -y side.
-The glove's colour is a saturated green (OpenCV hue ~64, inside the ``marker`` detector's default 40-85); the sleeve
-is a light, unsaturated grey that no palette colour matches.
+The glove's colour is a saturated green (OpenCV hue ~64, inside the ``marker`` detector's default 40-85), its palm
+patch a saturated cyan (hue ~94, inside ``marker``'s default palm range 87-98, a hue no palette colour uses); the
+sleeve is a light, unsaturated grey that no palette colour matches.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ import numpy as np
 __all__ = [
     "GloveHand",
     "GLOVE_RGBA",
+    "PALM_RGBA",
+    "PALM_DEPTH_M",
     "SLEEVE_RGBA",
     "PALM_HALF_M",
     "FINGER_RADIUS_M",
@@ -37,8 +43,13 @@ __all__ = [
 
 GLOVE_RGBA = (0.12, 0.72, 0.22, 1.0)
 SLEEVE_RGBA = (0.78, 0.78, 0.80, 1.0)
+PALM_RGBA = (0.05, 0.70, 0.80, 1.0)
 #: the palm's half extents, metres
 PALM_HALF_M = (0.045, 0.042, 0.012)
+#: the palm patch's half extents (on the palm's -z face, centred), metres
+_PATCH_HALF_M = (0.040, 0.037, 0.0005)
+#: the palm's centre lies this far behind the patch's visible surface: half the palm's thickness plus the patch's
+PALM_DEPTH_M = PALM_HALF_M[2] + 2 * _PATCH_HALF_M[2]
 FINGER_RADIUS_M = 0.0085
 THUMB_RADIUS_M = 0.0095
 #: (y offset on the palm's front edge, proximal length, distal length), metres: index to little finger
@@ -139,6 +150,8 @@ class GloveHand:
         k = add(tp, _THUMB_ROOT_M, 0, c.JOINT_REVOLUTE)
         add(td, (0.0, 0.0, -t0), k, c.JOINT_REVOLUTE)
         self._thumb = [k - 1, k]
+        patch = c.createVisualShape(c.GEOM_BOX, halfExtents=_PATCH_HALF_M, rgbaColor=PALM_RGBA)
+        add(patch, (0.0, 0.0, -PALM_HALF_M[2] - _PATCH_HALF_M[2]), 0, c.JOINT_FIXED)
         n = len(shapes)
         self.body = int(
             c.createMultiBody(

@@ -5,9 +5,12 @@ in any frame), with the table, the manipulated object(s), ``clutter`` distractor
 demonstrator's hand (``viewil_sim.hand``), and writes into ``out_dir``:
 
 - the video, a ``viewil-rgbd`` recording (``view_core.recording``): colour, depth (the renderer's depth buffer in
-  metres along the optical axis), the camera's intrinsics and its pose in the robot base frame;
+  metres along the optical axis), the camera's intrinsics and its pose in the robot base frame, and the
+  simulator's segmentation (for the ``sim-truth`` detectors only): ids named ``hand`` (1: the glove's fingers and
+  thumb), ``hand_palm`` (2: the palm and its patch) and, per object in ``scene.json``'s order, the object's palette
+  label (3, 4, ...: each object its own id); the sleeve, the table and the floor are 0;
 - ``scene.json``: what a person sets up before the robot tries: the objects, their shapes and start poses (only a
-  simulated robot's reset may read it: ``scene_from_json``);
+  simulated robot's reset may read it: ``view_core.video_prior.scene_from_json``);
 - ``truth.json``, for evaluation only (the pipeline never reads it): ``tag`` (the manipulated object's palette
   label; for ``sequence`` the first one, ``tags`` lists both), ``times_s`` (N,), ``wrist_m`` (N, 3) the palm's
   centre, base frame, ``contact`` (N,) whether the hand holds an object, ``objects`` (name, label and (N, 3) centre
@@ -28,8 +31,9 @@ every physics step its pose is set to the wrist's plus that offset and its veloc
 constraint, tried first, lagged ~1 cm behind a lift). It moves exactly with the hand from grasp to release, and its
 physics takes over again at the release (it settles on the table). ``contact`` is true exactly while it is held.
 
-Rendering: ``viewil_sim.renderer`` (EGL where it loads, else the tiny renderer with a warning). Frames are
-encoded and written by one background thread while the next frame renders.
+Rendering: ``viewil_sim.renderer`` (EGL where it loads, else the tiny renderer with a warning), with the
+body-and-link segmentation mask. Frames are labelled, encoded and written by one background thread while the next
+frame renders.
 """
 
 from __future__ import annotations
@@ -48,15 +52,16 @@ import numpy as np
 
 from view_core.demo_record import HumanDemo as DemoRequest
 from view_core.errors import ConfigError, RecordingError, ShapeError
-from view_core.model import Box, Scene, TaskKind
-from view_core.recording import RecordingWriter
+from view_core.model import Box, TaskKind
+from view_core.recording import HAND_LABEL, HAND_PALM_LABEL, RecordingWriter
+from view_core.video_prior import SCENE_FILE, TRUTH_FILE, scene_from_json
 from viewil_sim.camera import CameraRig
 from viewil_sim.clutter import COLOURS, ObjectSpec, load, path_distance, place_distractors
 from viewil_sim.config import TIME_STEP_S, SimConfig
 from viewil_sim.cup import TAG, CupSpec
 from viewil_sim.demos import CUP_REGION, make_script
-from viewil_sim.hand import GloveHand
-from viewil_sim.renderer import FrameGrabber, RendererChoice
+from viewil_sim.hand import GLOVE_RGBA, PALM_RGBA, GloveHand
+from viewil_sim.renderer import FrameGrabber, RendererChoice, label_image
 from viewil_sim.stage import TABLE_HEIGHT_M
 
 __all__ = [
@@ -73,8 +78,6 @@ __all__ = [
 ]
 
 HUMAN_TASKS = ("pick", "push", "move", "sequence")
-SCENE_FILE = "scene.json"
-TRUTH_FILE = "truth.json"
 #: wrist (palm centre) minus the robot's grasp point (the cup's centre + grasp_height_m) at a grasp, metres: the palm
 #: 2 mm behind the 5 cm cup, its centre 2.5 cm above the cup's, the closed fingers along its +y side, the thumb along
 #: its -y side, their tips at its front edges
@@ -246,18 +249,24 @@ def plan_demo(task: str, cfg: SimConfig, *, clutter: int, workspace: Box, camera
 
 
 class _Writer:
-    """A RecordingWriter fed by one background thread (order kept; at most ``depth`` frames pending)."""
+    """A RecordingWriter fed by one background thread (order kept; at most ``depth`` frames pending), which also
+    turns the renderer's body-and-link mask into label ids through ``table`` (``viewil_sim.renderer.label_image``).
+    """
 
-    def __init__(self, writer: RecordingWriter, depth: int = 6) -> None:
+    def __init__(self, writer: RecordingWriter, table: np.ndarray, depth: int = 6) -> None:
         self.writer = writer
+        self.table = table
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viewil-demo-writer")
         self.pending: deque[Future[None]] = deque()
         self.depth = depth
 
-    def put(self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray) -> None:
+    def _write(self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw_segmentation: np.ndarray) -> None:
+        self.writer.write(time_s, rgb, depth_m, label_image(raw_segmentation, self.table))
+
+    def put(self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw_segmentation: np.ndarray) -> None:
         while len(self.pending) >= self.depth:
             self.pending.popleft().result()
-        self.pending.append(self.pool.submit(self.writer.write, time_s, rgb, depth_m))
+        self.pending.append(self.pool.submit(self._write, time_s, rgb, depth_m, raw_segmentation))
 
     def close(self, *, ok: bool) -> None:
         try:
@@ -316,7 +325,14 @@ def record_human(
             "truth": TRUTH_FILE,
             "scene": SCENE_FILE,
         }
-        writer = _Writer(RecordingWriter(path=out, camera=rig.camera, provenance=provenance, png_compression=1))
+        recording = RecordingWriter(
+            path=out,
+            camera=rig.camera,
+            provenance=provenance,
+            png_compression=1,
+            segmentation_labels=world.segmentation_labels,
+        )
+        writer = _Writer(recording, world.segmentation_table)
         ok = False
         try:
             truth = world.run(per, fps, writer)
@@ -375,9 +391,29 @@ class HumanWorld:
             )
             self.bodies = {o.name: load(c, o, Path(self._folder), cup=cup) for o in demo.objects}
             self.hand = GloveHand(c)
+            self.segmentation_labels, self.segmentation_table = self._segmentation()
         except BaseException:
             self.close()
             raise
+
+    def _segmentation(self) -> tuple[dict[int, str], np.ndarray]:
+        """The recording's label names (id -> name) and the (link + 1, body) -> id table of ``label_image``."""
+        c = self.client
+        labels = {1: HAND_LABEL, 2: HAND_PALM_LABEL}
+        bodies = [c.getBodyUniqueId(i) for i in range(c.getNumBodies())]
+        links = max(c.getNumJoints(b) for b in bodies)
+        table = np.zeros((links + 1, max(bodies) + 1), dtype=np.uint16)
+        for o in self.demo.objects:
+            labels[len(labels) + 1] = o.label
+            table[:, self.bodies[o.name]] = len(labels)
+        hand = self.hand.body
+        for shape in c.getVisualShapeData(hand):  # (body, link, geometry, dimensions, file, position, orn, rgba)
+            link, rgba = int(shape[1]), tuple(shape[7])
+            if link == -1 or np.allclose(rgba, PALM_RGBA):
+                table[link + 1, hand] = 2  # the palm (the hand's base) and the patch on its inside
+            elif np.allclose(rgba, GLOVE_RGBA):
+                table[link + 1, hand] = 1  # a finger or the thumb; the sleeve stays 0
+        return labels, table
 
     def close(self) -> None:
         grabber = getattr(self, "grabber", None)
@@ -422,8 +458,8 @@ class HumanWorld:
                 contact[i] = held is not None
                 for k, name in enumerate(names):
                     positions[k, i] = c.getBasePositionAndOrientation(self.bodies[name])[0]
-                rgb, depth, _ = self.grabber.grab()
-                writer.put(i / fps, rgb, depth)
+                rgb, depth, raw = self.grabber.grab(links=True)
+                writer.put(i / fps, rgb, depth, cast(np.ndarray, raw))  # links=True always gives the mask
             if s < total:
                 c.stepSimulation()
                 if held is not None:
@@ -453,16 +489,3 @@ class HumanWorld:
             "hand_offset_m": list(HAND_OFFSET_M),
             "frame": "robot base, metres; table top at z = 0",
         }
-
-
-def scene_from_json(path: str | Path, *, name: str = TAG) -> Scene:
-    """The ``Scene`` (start position and yaw of object ``name``) a simulated robot's reset takes from scene.json."""
-    file = Path(path)
-    if file.is_dir():
-        file = file / SCENE_FILE
-    try:
-        data = json.loads(file.read_text(encoding="utf-8"))
-        obj = next(o for o in data["objects"] if o["name"] == name)
-        return Scene(object_position_m=np.asarray(obj["position_m"], dtype=np.float64), object_yaw_rad=obj["yaw_rad"])
-    except (OSError, ValueError, KeyError, TypeError, StopIteration) as exc:
-        raise ConfigError(f"{file}: not a scene.json with an object named {name!r}: {exc}", source=str(file)) from exc

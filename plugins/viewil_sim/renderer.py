@@ -7,7 +7,12 @@ where the plugin does not load. ``"egl"`` insists (an error where it does not lo
 The plugin draws only the bodies loaded after it: open it first.
 
 Measured on the 2-core development machine (Mesa llvmpipe), 640 x 480 without a segmentation mask: EGL ~32 ms a
-frame, tiny ~158 ms; asking for the segmentation mask roughly doubles EGL's time, so frames skip it unless asked.
+frame, tiny ~158 ms. The segmentation mask is a second render pass in EGL: +6 ms (40 -> 46 ms median, 640 x 480,
+``viewil demo record``'s move scene with 4 distractors, 2026-12-18), so frames skip it unless asked.
+
+Segmentation. ``grab(segmentation=True)`` gives each pixel's body unique id (-1: nothing); with ``links=True``
+pybullet's object-and-link encoding, ``body + ((link + 1) << 24)`` (link -1 is a body's base), which
+``label_image`` turns into label ids through a (link + 1, body) table.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ import numpy as np
 from view_core.errors import ConfigError
 from viewil_sim.camera import CameraRig, depth_from_zbuffer
 
-__all__ = ["EglUnavailableWarning", "FrameGrabber", "RendererChoice", "open_renderer"]
+__all__ = ["EglUnavailableWarning", "FrameGrabber", "RendererChoice", "label_image", "open_renderer"]
 
 RendererChoice = Literal["auto", "egl", "tiny"]
 
@@ -78,15 +83,22 @@ class FrameGrabber:
     def __post_init__(self) -> None:
         self.kind, self._plugin = open_renderer(self.client, self.choice)
 
-    def grab(self, *, segmentation: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def grab(
+        self, *, segmentation: bool = False, links: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(rgb, depth, seg): (H, W, 3) uint8; (H, W) float32 metres along the optical axis; (H, W) int32 body
-        ids (-1: background) when ``segmentation``, else None.
+        ids (-1: background) when ``segmentation``, pybullet's body-and-link values when ``links`` (module
+        docstring), else None.
         """
         c = self.client
         cam = self.rig.camera
         view, proj = self.rig.matrices(c)
         renderer = c.ER_BULLET_HARDWARE_OPENGL if self.kind == "egl" else c.ER_TINY_RENDERER
-        flags = 0 if segmentation else c.ER_NO_SEGMENTATION_MASK
+        segmentation = segmentation or links
+        if links:
+            flags = c.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
+        else:
+            flags = 0 if segmentation else c.ER_NO_SEGMENTATION_MASK
         _, _, rgba, zbuf, seg = c.getCameraImage(
             cam.width_px,
             cam.height_px,
@@ -106,3 +118,17 @@ class FrameGrabber:
         plugin, self._plugin = self._plugin, None
         if plugin is not None:
             self.client.unloadPlugin(plugin)
+
+
+def label_image(raw: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Label ids (H, W) uint16 from pybullet's body-and-link segmentation (H, W) int32 (``grab(links=True)``).
+
+    table: (max links + 1, max body id + 1) uint16, row link + 1 and column body the id of that link's pixels (0:
+    unlabelled); it must cover every body and link in the world. Background (-1) is 0.
+    """
+    values = np.asarray(raw, dtype=np.int32)
+    n_bodies = table.shape[1]
+    flat = np.append(np.asarray(table, dtype=np.uint16).ravel(), np.uint16(0))  # the last entry: background
+    index = (values >> 24) * n_bodies + (values & 0xFFFFFF)
+    index[values < 0] = flat.size - 1
+    return flat[index]

@@ -16,16 +16,19 @@ table carries the cup just over the table top, and a release there sets it down
 a cup dragged while pressed into the table tips (docs/decisions.md#sim.rise_to_carry_floor).
 
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
-gripper action: hand position, cup position and pixel, holding. A release is sampled after the retreat and the
-settle, so a cup that tips once the fingers leave it shows in the sample (docs/decisions.md#sim.settle_s). After the
-last waypoint the hand holds still for ``settle_s`` (unless it was a release, which already did) and the final cup
-state is read.
+gripper action: hand position, cup position and pixel, holding (and the camera's RGB-D view when asked for). A release
+is sampled after the retreat and the settle, so a cup that tips once the fingers leave it shows in the sample
+(docs/decisions.md#sim.settle_s). After the last waypoint the hand holds still for ``settle_s`` (unless it was a
+release, which already did) and the final cup state is read.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from view_core.errors import ShapeError
 from view_core.model import Box, Plan, RolloutResult
 from viewil_sim.config import TIME_STEP_S
 from viewil_sim.stage import UPRIGHT_DEG, Stage
@@ -33,8 +36,32 @@ from viewil_sim.stage import UPRIGHT_DEG, Stage
 __all__ = ["execute_plan"]
 
 
-def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = False) -> RolloutResult:
-    """Run ``plan`` on ``stage`` from its current state; see the module docstring for the semantics."""
+def _view_rows(waypoint_frames: bool | Sequence[int], n: int) -> frozenset[int] | None:
+    """The rows to view: None for none, every row for True, else the rows listed (checked against the plan)."""
+    if waypoint_frames is False:
+        return None
+    if waypoint_frames is True:
+        return frozenset(range(n))
+    rows = frozenset(int(i) for i in waypoint_frames)
+    if any(not 0 <= i < n for i in rows):
+        raise ShapeError(f"execute: waypoint_frames rows must lie in [0, {n}), got {sorted(rows)}")
+    return rows
+
+
+def _stack(arrays: list[np.ndarray], empty: tuple[int, ...], dtype: type) -> np.ndarray:
+    return np.stack(arrays) if arrays else np.zeros(empty, dtype=dtype)
+
+
+def execute_plan(
+    stage: Stage, plan: Plan, workspace: Box, *, render: bool = False, waypoint_frames: bool | Sequence[int] = False
+) -> RolloutResult:
+    """Run ``plan`` on ``stage`` from its current state; see the module docstring for the semantics.
+
+    waypoint_frames: also render the camera's RGB-D view with each waypoint's sample (True), or with those of the rows
+    it lists (what a camera-based reward and grasp signal read), and check each grasp: once the fingers have closed the
+    hand rises ``grasp_check_m`` before the grasp row's sample, so the view shows whether the cup came with it (the next
+    row starts from there).
+    """
     cfg, arm, drv = stage.cfg, stage.arm, stage.driver
     assert stage.cup is not None, "Stage.place() loads the cup"
     frames: list[np.ndarray] = []
@@ -42,6 +69,7 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
         drv.frame_every = max(1, round(1.0 / (cfg.render_hz * TIME_STEP_S)))
         drv.on_frame = lambda: frames.append(stage.render()[0])
         frames.append(stage.render()[0])
+    view_rows = _view_rows(waypoint_frames, len(plan))
     steps0 = drv.steps
     try:
         start = stage.cup_state().position_m
@@ -53,6 +81,7 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
         ee = np.zeros((n, 3))
         obj = np.zeros((n, 3))
         holding = np.zeros(n, dtype=bool)
+        views: list[tuple[np.ndarray, np.ndarray]] = []
         guard_stops: list[int] = []
         lost = False
         here = arm.ee_position()
@@ -79,6 +108,12 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
                 here = arm.ee_position()
                 rise = float(stage.cup_state().position_m[2]) - cfg.cup_rest_z_m
                 carry_floor_z = float(here[2]) - max(0.0, rise) + cfg.carry_clearance_m
+                if view_rows is not None and cfg.grasp_check_m > 0:
+                    # the grasp check a camera needs: lift, so the view shows whether the cup came with the hand
+                    up = here.copy()
+                    up[2] = min(here[2] + cfg.grasp_check_m, top_z)
+                    drv.move(here, up)
+                    here = up
             else:
                 if arm.closed and here[2] < carry_floor_z:
                     # leave the table straight up before moving on: a cup dragged while the grasp still presses it
@@ -105,6 +140,8 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
             obj[i] = state.position_m
             holding[i] = stage.holding(state)
             lost = lost or stage.lost(state.position_m)
+            if view_rows is not None and i in view_rows:
+                views.append(stage.render())
         if not settled:
             drv.hold(here, cfg.settle_s)
         final = stage.cup_state()
@@ -112,6 +149,7 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
     finally:
         drv.on_frame = None
     cam = stage.rig.camera
+    cam_shape = (cam.height_px, cam.width_px)
     sim_steps = drv.steps - steps0
     return RolloutResult(
         ee_positions_m=ee,
@@ -125,6 +163,9 @@ def execute_plan(stage: Stage, plan: Plan, workspace: Box, *, render: bool = Fal
         sim_steps=sim_steps,
         duration_s=sim_steps * TIME_STEP_S,
         frames=np.stack(frames) if render else None,
+        view_rows=None if view_rows is None else np.asarray(sorted(view_rows), dtype=np.int64),
+        waypoint_rgb=None if view_rows is None else _stack([v[0] for v in views], (0, *cam_shape, 3), np.uint8),
+        waypoint_depth_m=None if view_rows is None else _stack([v[1] for v in views], (0, *cam_shape), np.float32),
         info={
             "clipped": clipped.tolist(),
             "guard_stops": guard_stops,

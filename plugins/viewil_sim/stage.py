@@ -20,6 +20,7 @@ from viewil_sim.config import TIME_STEP_S, SimConfig
 from viewil_sim.control import Driver
 from viewil_sim.cup import CupSpec, CupState, read_cup
 from viewil_sim.panda import PandaArm
+from viewil_sim.renderer import FrameGrabber
 
 __all__ = ["Stage", "ObjectState", "TABLE_HEIGHT_M", "UPRIGHT_DEG"]
 
@@ -78,6 +79,8 @@ class Stage:
         c.setAdditionalSearchPath(pybullet_data.getDataPath())
         c.setGravity(0.0, 0.0, -9.81)
         c.setTimeStep(TIME_STEP_S)
+        # the EGL plugin draws only the bodies loaded after it: open the renderer first
+        self.grabber = FrameGrabber(client=c, rig=rig, choice=cfg.renderer) if cfg.renderer != "tiny" else None
         c.loadURDF("plane.urdf", [0.0, 0.0, -TABLE_HEIGHT_M])
         self.table = c.loadURDF(
             "table/table.urdf",
@@ -158,9 +161,15 @@ class Stage:
         )
 
     def render(self) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's view: rgb (H, W, 3) uint8, depth (H, W) float32 metres, by ``SimConfig.renderer``."""
+        if self.grabber is not None:
+            rgb, depth, _ = self.grabber.grab()
+            return rgb, depth
         return self.rig.render(self.client)
 
     def close(self) -> None:
+        if self.grabber is not None:
+            self.grabber.close()
         self.client.disconnect()
         self._cleanup()
 

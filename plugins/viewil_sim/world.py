@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -127,19 +129,22 @@ class PandaWorld(Robot, Demonstrator, HumanDemoRecorder):
         return Scene(object_position_m=np.array([x, y, self.config.cup_rest_z_m]))
 
     # acting ----------------------------------------------------------------------------------------------------
-    def execute(self, plan: Plan, *, render: bool = False) -> RolloutResult:
+    def execute(
+        self, plan: Plan, *, render: bool = False, waypoint_frames: bool | Sequence[int] = False
+    ) -> RolloutResult:
         """Run ``plan`` from the current state (home after a reset). Waypoints outside ``workspace`` are clipped
         into it (``info["clipped"]`` marks them); each segment takes at most ``max_segment_s``.
 
-        ``holding[i]``: at waypoint i both fingers press the cup (>= ``hold_force_n`` each) with its centre within
-        their reach (``Stage.holding``); at the row after a grasp that means the cup moved with the hand. ``frames``:
-        at ``render_hz`` when ``render``. ``info`` also lists ``guard_stops`` (grasp rows whose descent the contact
-        guard cut short), ``final_tilt_deg`` and ``final_holding`` (after settling).
+        ``holding[i]``: at waypoint i both fingers press the cup (>= ``hold_force_n`` each) with its centre within their
+        reach (``Stage.holding``); at the row after a grasp that means the cup moved with the hand. ``frames``: at
+        ``render_hz`` when ``render``; ``waypoint_rgb`` / ``waypoint_depth_m``: the camera's view with each waypoint's
+        sample (``view_rows``: every row for True, or the rows listed). ``info`` also lists ``guard_stops`` (grasp rows
+        whose descent the contact guard cut short), ``final_tilt_deg`` and ``final_holding`` (after settling).
         """
         stage = self._live("execute")
         if not isinstance(plan, Plan):
             raise ShapeError(f"PandaWorld.execute: expected a view_core Plan, got {type(plan).__name__}")
-        return execute_plan(stage, plan, self._workspace, render=render)
+        return execute_plan(stage, plan, self._workspace, render=render, waypoint_frames=waypoint_frames)
 
     def hand_position_m(self) -> np.ndarray:
         """(3,) where the end effector is now, metres."""
@@ -198,6 +203,17 @@ class PandaWorld(Robot, Demonstrator, HumanDemoRecorder):
         return record(stage, script, scene)
 
     # human demonstrations ----------------------------------------------------------------------------------------
+    def recording_signature(self) -> str:
+        """A digest of this package's sources and assets and of its configuration: a change to the hand, the
+        clutter, the renderer or the scene is a new signature, so cached recordings of older code are not reused.
+        """
+        root = Path(__file__).resolve().parent
+        digest = hashlib.sha256(self.config.model_dump_json().encode())
+        for file in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".urdf", ".obj")):
+            digest.update(file.relative_to(root).as_posix().encode())
+            digest.update(file.read_bytes())
+        return digest.hexdigest()[:16]
+
     def record_human(self, demo: HumanDemo, out_dir: str | Path) -> Path:
         """A gloved hand doing ``demo.task`` among ``demo.clutter`` distractors, from this world's fixed camera pose
         (``viewil_sim.human``): a viewil-rgbd recording plus scene.json and truth.json in ``out_dir``.

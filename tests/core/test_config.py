@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from view_core.config import MAX_BUDGET, MAX_NOISE_STD_M, LearnConfig
+from view_core.config import LATER_FIELDS, MAX_BUDGET, MAX_NOISE_STD_M, LearnConfig
 
 #: digests computed with the lax LearnConfig this strict one replaced: the hash keys stored results
 PINNED = {
@@ -36,9 +36,24 @@ def test_the_digest_of_valid_configs_is_unchanged(name):
     fields, digest = PINNED[name]
     config = LearnConfig(**fields)
     assert config.digest() == digest
-    # the documented scheme, recomputed: sha256 of the sorted JSON dump, 16 hex digits
-    blob = json.dumps(config.model_dump(mode="json"), sort_keys=True).encode()
+    # the documented scheme, recomputed: sha256 of the sorted JSON dump without the later fields at their
+    # defaults, 16 hex digits
+    blob = json.dumps(config.model_dump(mode="json", exclude=set(LATER_FIELDS)), sort_keys=True).encode()
     assert hashlib.sha256(blob).hexdigest()[:16] == digest
+
+
+@pytest.mark.parametrize(
+    "later", [{"prior": "video"}, {"clutter": 3}, {"observer": "camera"}, {"extraction_params": {"still_px": 1.0}}]
+)
+def test_a_later_field_off_its_default_is_part_of_the_digest(later):
+    base = LearnConfig(task="pick")
+    changed = LearnConfig(task="pick", **later)
+    assert changed.digest() != base.digest()
+    data = changed.model_dump(mode="json")
+    for key in LATER_FIELDS:
+        if key not in later:
+            del data[key]
+    assert hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16] == changed.digest()
 
 
 def test_ints_for_float_fields_and_numpy_scalars_give_the_same_config():

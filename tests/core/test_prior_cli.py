@@ -67,7 +67,7 @@ def test_overlay_writes_a_readable_video_with_every_frame(recording, tmp_path, c
     assert len(frames) == len(truth["wrist"])
     assert frames[0].shape == (H, W, 3)
     # the drawing is there: the hand box's green and the cup's red outline in a contact frame
-    first_contact = int(np.flatnonzero(truth["contact"])[0]) + 2
+    first_contact = int(np.flatnonzero(truth["contact"])[0]) + 5
     img = frames[first_contact].astype(int)
     assert np.any((img[..., 1] > 180) & (img[..., 0] < 120) & (img[..., 2] < 120))
     assert np.any((img[..., 2] > 180) & (img[..., 1] > 160) & (img[..., 0] < 100))  # anchor boxes (cyan)

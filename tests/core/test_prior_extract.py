@@ -19,6 +19,7 @@ from view_core.prior_extract import (
     PriorExtraction,
     PriorExtractionConfig,
     anchor_boxes,
+    back_surface_depth,
     behind_surface,
     contact_from_gaps,
     extract_prior,
@@ -37,7 +38,9 @@ YELLOW = (220, 200, 30)
 BLUE = (30, 60, 200)
 GLOVE_R_M = 0.04
 CUP_R_M, CUP_H_M = 0.03, 0.08
-SURFACE = PriorExtractionConfig(object_depth_rule="surface")
+# the flat glove disc's truth is its visible surface: no palm thickness behind it; the scripted hand holds the cup
+# still for 3 frames before lifting it and after setting it down, which truth counts as contact: grip timing
+SURFACE = PriorExtractionConfig(object_depth_rule="surface", palm_depth_m=0.0, contact_timing="grip")
 BOX_R_M, BOX_H_M = 0.03, 0.06
 WRIST_Z_M = 0.10
 GRIP_OFFSET_M = np.array([-0.055, 0.0, WRIST_Z_M - CUP_H_M])  # the wrist beside the cup's top, holding its side
@@ -346,3 +349,47 @@ def test_visible_width_and_behind_surface_helpers():
     np.testing.assert_allclose(p, [0.0, 0.0, 1.05])
     np.testing.assert_allclose(behind_surface(cam, np.array([0.3, 0.0, 0.4]), 0.5), [0.6, 0.0, 0.8])
     np.testing.assert_allclose(behind_surface(cam, np.array([0.3, 0.0, 0.4]), float("nan")), [0.3, 0.0, 0.4])
+
+
+def test_back_surface_depth_reads_the_slanted_plane_behind_a_nearer_object():
+    # a palm: a plane whose depth grows 1 mm per row and 0.5 mm per column, 0.80 m at pixel (30.5, 20.5)
+    vv, uu = np.mgrid[0:41, 0:61] + 0.5
+    depth = 0.80 + 0.001 * (vv - 20.5) + 0.0005 * (uu - 30.5)
+    held = depth.copy()
+    held[8:41, 26:50] = 0.75  # an object held 5 cm in front hides the pixel and most of the window
+    held[0:3, :] = np.nan  # holes are skipped, never read as 0 m
+    kw = {"radius_px": 10, "quantile": 0.97, "tol_m": 0.02}
+    for d in (depth, held):
+        assert back_surface_depth(d, np.array([30.5, 20.5]), **kw) == pytest.approx(0.80, abs=1e-9)
+    # the median of the surface read at the pixel would be the object's: the back one is the plane's
+    assert float(np.median(held[15:26, 25:36])) == pytest.approx(0.75)
+    # fewer than 6 back pixels: their median; nothing valid: NaN
+    few = np.full((5, 5), np.nan)
+    few[0, :3] = 0.9
+    assert back_surface_depth(few, np.array([2.5, 2.5]), **kw) == pytest.approx(0.9)
+    assert np.isnan(back_surface_depth(np.full((5, 5), np.nan), np.array([2.5, 2.5]), **kw))
+
+
+def test_contact_onset_and_release_follow_the_objects_pixel_motion():
+    cfg = PriorExtractionConfig()
+    n = 60
+    t = np.arange(n) / FPS
+    gap = np.full(n, 0.2)
+    gap[10:50] = 0.03  # the hand is near from frame 10 to 49: it closes, carries (20-35), opens, leaves
+    pos = np.zeros((n, 3))
+    pos[20:36, 0] = np.linspace(0.0, 0.15, 16)
+    pos[36:, 0] = 0.15
+    wrist = pos + [0.0, 0.0, 0.04]
+    wrist[45:, 2] += np.linspace(0.0, 0.1, 15)  # the hand rises away after opening (frames 36-44)
+    pixels = np.full((n, 2), 50.0)
+    pixels[:, 0] += pos[:, 0] * 400  # 4 px per cm in the image
+    # the grip rule alone holds through the closing and the opening (the hand and object both still)
+    assert contact_from_gaps(t, gap, pos, wrist, cfg) == [(10, 46)]
+    # with the pixel track: from the first frame it moved (21) to the last before it stood still (35 is at rest)
+    assert contact_from_gaps(t, gap, pos, wrist, cfg, pixels_px=pixels) == [(21, 34)]
+    # a hand still holding the object when the video ends keeps it to the end
+    held = wrist.copy()
+    held[45:, 2] = held[44, 2]
+    near = gap.copy()
+    near[50:] = 0.03
+    assert contact_from_gaps(t, near, pos, held, cfg, pixels_px=pixels) == [(21, n - 1)]

@@ -339,3 +339,157 @@ def test_the_hole_helpers_check_their_inputs():
         fill_depth_holes(np.zeros((2, 2)), radius_px=-1)
     with pytest.raises(ShapeError, match=r"pixels expected shape \(N, 2\)"):
         depth_at(np.zeros((2, 2)), np.zeros((2, 3)))
+
+
+# the segmentation stream (simulator truth) -------------------------------------------------------------------------
+LABELS = {1: "hand", 2: "hand_palm", 3: "cup", 4: "orange", 5: "orange"}
+
+
+def label_images(n: int = 3) -> list[np.ndarray]:
+    out = []
+    for i in range(n):
+        ids = np.zeros((H, W), np.int64)
+        ids[2 + i : 8 + i, 3:9] = 3
+        ids[10:14, 20:30] = 1
+        ids[11:13, 22:26] = 2
+        ids[18:22, 0:4] = 4
+        ids[18:22, 28:32] = 5
+        out.append(ids)
+    return out
+
+
+def write_segmented(path: Path, n: int = 3) -> Path:
+    with RecordingWriter(path=path, camera=camera(), segmentation_labels=LABELS) as w:
+        for (t, rgb, depth), ids in zip(frames(n), label_images(n), strict=True):
+            w.write(t, rgb, depth, ids)
+    return path
+
+
+def test_a_segmentation_stream_reads_back_with_its_labels(tmp_path):
+    path = write_segmented(tmp_path / "r")
+    assert sidecar(path)["segmentation_labels"] == {str(k): v for k, v in LABELS.items()}
+    seg = cv2.imread(str(path / "segmentation/000001.png"), cv2.IMREAD_UNCHANGED)
+    assert seg.dtype == np.uint16 and seg.shape == (H, W)
+    r = open_recording(path)
+    assert r.has_segmentation and dict(r.segmentation_labels) == LABELS
+    for frame, ids in zip(r, label_images(), strict=True):
+        assert frame.segmentation.dtype == np.uint16
+        np.testing.assert_array_equal(frame.segmentation, ids)
+        assert dict(frame.segmentation_labels) == LABELS
+    with pytest.raises(TypeError):
+        r.segmentation_labels[6] = "x"  # read-only
+
+
+def test_a_recording_without_segmentation_has_none_and_says_so_when_asked(tmp_path):
+    r = open_recording(write(tmp_path / "r", n=1))
+    frame = r.frame(0)
+    assert not r.has_segmentation and frame.segmentation is None and dict(frame.segmentation_labels) == {}
+    assert "segmentation_labels" not in sidecar(tmp_path / "r")
+    assert not (tmp_path / "r" / "segmentation").exists()
+    with pytest.raises(RecordingError, match="no segmentation stream .*only simulated recordings carry one"):
+        r.segmentation(0)
+
+
+def test_a_missing_segmentation_file_names_the_file_and_frame(tmp_path):
+    path = write_segmented(tmp_path / "r")
+    (path / "segmentation/000002.png").unlink()
+    with pytest.raises(RecordingError, match=r"segmentation/000002.png \(frame 2\): missing frame file"):
+        open_recording(path)
+
+
+@pytest.mark.parametrize(
+    ("image", "message"),
+    [
+        (b"garbage", "not a readable PNG"),
+        (np.ones((H, W), np.uint8), "expected a 16-bit single-channel label image"),
+        (np.ones((H, W + 2), np.uint16), r"image is 34 x 24 \(W x H\), the sidecar says 32 x 24"),
+        (np.full((H, W), 6, np.uint16), r"label id 6 at pixel \(0, 0\) has no name: segmentation_labels names 1..5"),
+    ],
+)
+def test_a_corrupt_segmentation_file_names_the_file_and_frame(tmp_path, image, message):
+    path = write_segmented(tmp_path / "r")
+    file = path / "segmentation/000001.png"
+    if isinstance(image, bytes):
+        file.write_bytes(image)
+    else:
+        cv2.imwrite(str(file), image)
+    r = open_recording(path)
+    r.frame(0)  # the other frames still read
+    with pytest.raises(RecordingError, match=r"segmentation/000001.png \(frame 1\): " + message) as info:
+        r.frame(1)
+    assert info.value.frame == 1 and info.value.path == file
+
+
+@pytest.mark.parametrize(
+    ("labels", "message"),
+    [
+        ({}, "expected a non-empty object"),
+        ([1, 2], "expected a non-empty object"),
+        ({"0": "hand"}, "label id '0' is not an integer in 1-65535"),
+        ({"x": "hand"}, "label id 'x' is not an integer"),
+        ({"01": "hand"}, "label id '01' is not an integer"),
+        ({"1": ""}, "label '1' has the name '', expected a non-empty string"),
+        ({"1": "hand", "3": "cup"}, r"label ids must be 1..2, each once, got \[1, 3\]"),
+    ],
+)
+def test_bad_segmentation_labels_in_the_sidecar_are_named(tmp_path, labels, message):
+    path = write_segmented(tmp_path / "r")
+    rewrite(path, segmentation_labels=labels)
+    with pytest.raises(RecordingError, match=f"segmentation_labels: {message}") as info:
+        open_recording(path)
+    assert info.value.path == path / "recording.json"
+
+
+def test_the_writer_keeps_labels_and_label_images_together(tmp_path):
+    rgb, depth = np.zeros((H, W, 3), np.uint8), np.ones((H, W))
+    plain = RecordingWriter(path=tmp_path / "p", camera=camera())
+    with pytest.raises(
+        ShapeError, match="frame 0: a segmentation was given, but the writer has no segmentation_labels"
+    ):
+        plain.write(0.0, rgb, depth, np.zeros((H, W), int))
+    w = RecordingWriter(path=tmp_path / "s", camera=camera(), segmentation_labels={1: "hand", 2: "cup"})
+    with pytest.raises(ShapeError, match="frame 0: segmentation missing: the writer has segmentation_labels"):
+        w.write(0.0, rgb, depth)
+    with pytest.raises(ShapeError, match=r"segmentation ids must lie in 0..2 \(0: nothing\), got 3..3"):
+        w.write(0.0, rgb, depth, np.full((H, W), 3))
+    with pytest.raises(ShapeError, match=r"segmentation ids must lie in 0..2"):
+        w.write(0.0, rgb, depth, np.full((H, W), -1))
+    with pytest.raises(ShapeError, match=r"segmentation expected \(24, 32\) integer ids"):
+        w.write(0.0, rgb, depth, np.zeros((H, W)))  # float
+    with pytest.raises(ShapeError, match=r"segmentation expected \(24, 32\) integer ids"):
+        w.write(0.0, rgb, depth, np.zeros((H, W - 1), int))
+    w.write(0.0, rgb, depth, np.ones((H, W), np.uint8))
+    w.close()
+    assert len(open_recording(tmp_path / "s")) == 1
+    with pytest.raises(ShapeError, match="RecordingWriter.segmentation_labels: label ids must be 1..1"):
+        RecordingWriter(path=tmp_path / "b", camera=camera(), segmentation_labels={2: "cup"})
+    with pytest.raises(ShapeError, match="label id 1 is given twice"):
+        RecordingWriter(path=tmp_path / "b", camera=camera(), segmentation_labels={1: "cup", "1": "hand"})
+
+
+def test_a_frame_crops_every_array_and_keeps_its_labels(tmp_path):
+    frame = open_recording(write_segmented(tmp_path / "r")).frame(1)
+    crop = frame.crop(2, 3, 10, 9)
+    assert (crop.index, crop.time_s, crop.width_px, crop.height_px) == (1, frame.time_s, 8, 6)
+    np.testing.assert_array_equal(crop.rgb, frame.rgb[3:9, 2:10])
+    np.testing.assert_array_equal(crop.depth_m, frame.depth_m[3:9, 2:10])
+    np.testing.assert_array_equal(crop.segmentation, frame.segmentation[3:9, 2:10])
+    assert crop.segmentation_labels is frame.segmentation_labels
+    crop.rgb[0, 0] = 1
+    assert not np.shares_memory(crop.rgb, frame.rgb)  # copies: a detector writing into a crop leaves the frame
+    assert open_recording(tmp_path / "r").frame(0).crop(0, 0, W, H).segmentation.shape == (H, W)
+    plain = open_recording(write(tmp_path / "p", n=1)).frame(0).crop(0, 0, 4, 4)
+    assert plain.segmentation is None
+    for box in [(0, 0, 0, 4), (5, 0, 4, 4), (0, 0, W + 1, 4), (-1, 0, 4, 4), (0.5, 0, 4, 4)]:
+        with pytest.raises(ShapeError, match="Frame.crop"):
+            frame.crop(*box)
+
+
+def test_a_frame_checks_its_arrays_agree():
+    rgb = np.zeros((4, 6, 3), np.uint8)
+    with pytest.raises(
+        ShapeError, match=r"rgb expected \(H, W, 3\) and depth_m \(H, W\), got \(4, 6, 3\) and \(6, 4\)"
+    ):
+        Frame(index=0, time_s=0.0, rgb=rgb, depth_m=np.zeros((6, 4)))
+    with pytest.raises(ShapeError, match=r"segmentation expected shape \(4, 6\), got \(4, 5\)"):
+        Frame(index=0, time_s=0.0, rgb=rgb, depth_m=np.zeros((4, 6)), segmentation=np.zeros((4, 5), np.uint16))

@@ -57,7 +57,7 @@ from view_core.testing import (
     keep_every_k,
     synthetic_trajectories,
 )
-from view_core.testing.synthetic import RED_RGB, SKIN_RGB
+from view_core.testing.synthetic import BLUE_RGB, DETECTOR_LABELS, RED_RGB, SKIN_RGB, detector_frames
 
 
 def failed(report: CheckReport) -> set[str]:
@@ -123,6 +123,23 @@ def test_synthetic_inputs_are_seeded_and_cover_the_cases():
     assert keep_every_k(a["contact changes"], 1000).tolist() == [0, 12, 22, 23, 30, 35, 36, 39]
     frames = detector_images()
     assert frames["black"].max() == 0 and frames["edge"].shape == (120, 80, 3)
+
+
+def test_the_detector_frames_segmentation_labels_exactly_the_painted_shapes():
+    images = detector_images(5)
+    by_name = {name: k for k, name in DETECTOR_LABELS.items()}
+    for name, frame in detector_frames(5).items():
+        rgb, ids = images[name], frame.segmentation
+        np.testing.assert_array_equal(frame.rgb, rgb)
+        assert ids.dtype == np.uint16 and ids.shape == rgb.shape[:2] and np.isnan(frame.depth_m).all()
+        assert dict(frame.segmentation_labels) == DETECTOR_LABELS
+        if name in ("black", "noise", "tiny"):
+            assert not ids.any()
+            continue
+        for colour, labels in ((SKIN_RGB, ("hand", "hand_palm")), (RED_RGB, ("cup",)), (BLUE_RGB, ("block",))):
+            painted = np.all(rgb == colour, axis=2)
+            np.testing.assert_array_equal(painted, np.isin(ids, [by_name[x] for x in labels]))
+    assert (detector_frames()["scene"].segmentation == by_name["hand_palm"]).any()  # the disc, where the cup is not
 
 
 def test_the_exploration_bench_is_the_learn_loops_problem():
@@ -885,6 +902,48 @@ class Flickering(Skin):
 def test_a_conforming_hand_detector_passes():
     report = check_hand_detector(Skin)
     assert_passes(report)
+
+
+class LabelledHand(HandDetector):
+    """Reads the hand from the frame's segmentation (as ``sim-truth``), which the checker's frames carry."""
+
+    def detect(self, rgb):
+        raise NotImplementedError("needs a frame's segmentation")
+
+    def detect_frame(self, frame):
+        hand = [k for k, name in frame.segmentation_labels.items() if name in ("hand", "hand_palm")]
+        mask = np.isin(frame.segmentation, hand)
+        if not mask.any():
+            return None
+        ys, xs = np.nonzero(mask)
+        box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], dtype=np.float64)
+        return HandDetection(box_px=box, wrist_px=np.array([xs.mean(), ys.mean()]), contact=False, score=1.0)
+
+
+class ErasesLabels(LabelledHand):
+    def detect_frame(self, frame):
+        d = super().detect_frame(frame)
+        frame.segmentation[:] = 0
+        return d
+
+
+class DuckSkin:
+    """A duck-typed hand detector (no base class, so no detect_frame): the checker calls its detect."""
+
+    Params = SkinParams
+
+    def __init__(self, **params: Any) -> None:
+        self.skin = Skin(**params)
+
+    def detect(self, rgb):
+        return self.skin.detect(rgb)
+
+
+def test_detectors_are_given_frames_with_segmentation_and_duck_typed_ones_their_images():
+    assert_passes(check_hand_detector(LabelledHand))
+    assert_passes(check_hand_detector(DuckSkin))
+    assert_catches(check_hand_detector(ErasesLabels), "input.unchanged")
+    assert "changed the frame's segmentation" in check_hand_detector(ErasesLabels).result("input.unchanged").reason
 
 
 @pytest.mark.parametrize(

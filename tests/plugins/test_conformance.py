@@ -9,7 +9,14 @@ from view_core.interfaces import GROUPS
 from view_core.registry import Registry
 from view_core.testing import check_plugin
 
-REGISTERED = [(info.family, info.name) for family in GROUPS for info in Registry().info(family)]
+#: plugins whose checker needs a running service: it runs against one in the named test file
+NEEDS_SERVICE = {("robots", "ur10-zenoh"): "tests/plugins/test_robot_host.py (check_robot against a sim host)"}
+REGISTERED = [
+    (info.family, info.name)
+    for family in GROUPS
+    for info in Registry().info(family)
+    if (info.family, info.name) not in NEEDS_SERVICE
+]
 
 #: built-in plugins that need what the test environment cannot have (an extra outside `all`, a model file that
 #: cannot be downloaded offline): here their construction must be skipped, saying what to install; their own tests

@@ -9,8 +9,9 @@ from viewil_sim import PandaWorld
 from viewil_sim import renderer as renderer_module
 from viewil_sim.camera import CameraRig
 from viewil_sim.clutter import PATH_CLEARANCE_M, path_distance
+from viewil_sim.hand import SLEEVE_RGBA
 from viewil_sim.human import HUMAN_TASKS, HumanWorld, Timeline, plan_demo, scene_from_json
-from viewil_sim.renderer import EglUnavailableWarning, FrameGrabber
+from viewil_sim.renderer import EglUnavailableWarning, FrameGrabber, label_image
 
 from view_core.demo_record import HumanDemo, HumanDemoRecorder
 from view_core.errors import ConfigError, RecordingError, ShapeError
@@ -125,6 +126,64 @@ def test_the_glove_and_the_cup_are_found_by_the_marker_and_color_detectors(pick)
         assert np.linalg.norm(cups[0].centroid_px - cup_px[i]) < 6.0  # near the cup's centre (partly hidden)
         both += 1
     assert both >= 5
+
+
+def test_the_recording_carries_the_simulators_segmentation_with_one_id_per_object(pick):
+    out, _, scene = pick
+    rec = open_recording(out)
+    objects = [o["label"] for o in scene["objects"]]
+    assert dict(rec.segmentation_labels) == {1: "hand", 2: "hand_palm", **{3 + k: x for k, x in enumerate(objects)}}
+    seen = set()
+    for i in range(0, len(rec), 5):
+        seen |= set(np.unique(rec.segmentation(i)).tolist())
+    assert seen == set(range(len(rec.segmentation_labels) + 1))  # nothing, the hand, its palm and every object
+
+
+def test_sim_truth_finds_the_true_wrist_and_cup_in_the_recording(pick):
+    out, truth, _ = pick
+    reg = Registry()
+    hands, objects = reg.create("hand_detectors", "sim-truth"), reg.create("object_detectors", "sim-truth")
+    rec = open_recording(out)
+    wrist_px = rec.camera.project(np.asarray(truth["wrist_m"]))
+    cup_px = rec.camera.project(np.asarray(truth["objects"][0]["positions_m"]))
+    wrist_err, cup_err = [], []
+    for frame in rec:
+        hand = hands.detect_frame(frame)
+        assert hand is not None  # the hand is in view throughout
+        wrist_err.append(np.linalg.norm(hand.wrist_px - wrist_px[frame.index]))
+        cup = next(d for d in objects.detect_frame(frame) if d.tag == "cup")
+        cup_err.append(np.linalg.norm(cup.centroid_px - cup_px[frame.index]))
+    # at 160 x 120 a pixel is ~3.5 mm on the table. Measured (2026-12-18): wrist median 0.22 px, max 0.73, cup
+    # median 0.29 px with EGL; the tiny renderer's pixels sit ~1 px off the camera model's (wrist median 1.11, max
+    # 1.32, cup 0.81): the bounds hold for both renderers
+    assert np.median(wrist_err) < 1.5 and np.max(wrist_err) < 2.0
+    assert np.median(cup_err) < 1.5
+
+
+def test_the_sleeve_is_not_labelled_the_palm_and_fingers_are(world):
+    cfg = world.config
+    rig = CameraRig(
+        width_px=160, height_px=120, fov_deg=cfg.camera_fov_deg, eye_m=cfg.camera_eye_m, target_m=cfg.camera_target_m
+    )
+    demo = plan_demo("pick", cfg, clutter=0, workspace=world.workspace, camera=rig.camera, seed=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EglUnavailableWarning)
+        scene = HumanWorld(cfg, rig, demo, "auto")
+    try:
+        wrist, _ = demo.timeline.at(0.0)
+        scene.hand.pose(wrist, 0.0)
+        _, _, raw = scene.grabber.grab(links=True)
+        ids = label_image(raw, scene.segmentation_table)
+        body, link = raw & 0xFFFFFF, (raw >> 24) - 1
+        on_hand = (raw >= 0) & (body == scene.hand.body)
+        c = scene.client
+        sleeve = [s[1] for s in c.getVisualShapeData(scene.hand.body) if np.allclose(s[7], SLEEVE_RGBA)]
+        is_sleeve = on_hand & np.isin(link, sleeve)
+        assert is_sleeve.any() and not ids[is_sleeve].any()
+        assert set(np.unique(ids[on_hand & ~is_sleeve]).tolist()) == {1, 2}
+        assert (ids[(raw >= 0) & (body == scene.bodies["cup"])] == 3).all()
+    finally:
+        scene.close()
 
 
 def test_the_robot_is_not_in_the_scene_nor_in_any_pixel(world):

@@ -7,6 +7,7 @@ import numpy as np
 W, H = 640, 480
 GREY = (110, 110, 110)
 GLOVE = (40, 180, 60)  # HSV about (64, 198, 180): inside the marker's default green
+PALM = (13, 178, 204)  # the simulated glove's palm patch, rgba (0.05, 0.70, 0.80): inside the marker's palm cyan
 RED = (217, 20, 20)  # the simulated cup, rgba (0.85, 0.08, 0.08)
 ORANGE = (230, 110, 20)  # hue about 13: the distractor nearest the cup's hue
 YELLOW = (220, 200, 30)
@@ -66,6 +67,7 @@ def test_the_test_colours_have_the_hues_the_palette_expects():
     assert 100 <= hsv(BLUE)[0] <= 130
     assert 135 <= hsv(PURPLE)[0] <= 160
     assert 40 <= hsv(GLOVE)[0] <= 85
+    assert 87 <= hsv(PALM)[0] <= 98 and hsv(PALM)[1] > 90
     assert hsv(SKIN)[1] < 120 and hsv(GREY)[1] == 0
 
 

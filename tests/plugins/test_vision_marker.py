@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_vision_images import GLOVE, RED, SKIN, canvas, disc, noisy, rect, truth_box, truth_centroid
+from test_vision_images import GLOVE, PALM, RED, SKIN, canvas, disc, noisy, rect, truth_box, truth_centroid
 from viewil_vision import MarkerHandDetector
 
 from view_core.errors import ConfigError
@@ -49,6 +49,26 @@ def test_a_glove_cut_by_an_object_in_front_is_one_hand():
     np.testing.assert_array_equal(hand.box_px, [200, 200, 260, 300])
     visible = np.all(img == GLOVE, axis=2)
     np.testing.assert_allclose(hand.wrist_px, truth_centroid(visible))
+
+
+def test_the_palm_rule_puts_the_wrist_at_the_palm_patch_centre_behind_what_it_holds():
+    img = rect(canvas(), (200, 200, 300, 280), GLOVE)  # fingers and back of the glove
+    rect(img, (220, 210, 280, 270), PALM)  # the palm patch, centre (250, 240)
+    hand = MarkerHandDetector().detect(img)
+    assert hand is not None
+    np.testing.assert_array_equal(hand.box_px, [200, 200, 300, 280])  # the patch is part of the hand
+    np.testing.assert_allclose(hand.wrist_px, [250.0, 240.0])
+    # a cup held in front hides the patch's centre and most of its lower half: the centroid of the visible patch
+    # moves up and to the left, the box of its outer edges does not
+    rect(img, (235, 228, 285, 300), RED)
+    hand = MarkerHandDetector().detect(img)
+    assert hand is not None
+    np.testing.assert_allclose(hand.wrist_px, [250.0, 240.0])
+    visible = np.all(img == PALM, axis=2)
+    assert np.linalg.norm(truth_centroid(visible) - [250.0, 240.0]) > 10
+    # the centroid rule keeps the whole blob's centroid, fingers included
+    whole = MarkerHandDetector(wrist_rule="centroid").detect(img)
+    assert whole is not None and np.linalg.norm(whole.wrist_px - [250.0, 240.0]) > 5
 
 
 def test_the_largest_glove_blob_is_the_hand():

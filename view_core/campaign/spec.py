@@ -116,7 +116,7 @@ MAX_DEPTH = 16
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 _FIELDS = tuple(LearnConfig.model_fields)
-#: the LearnConfig fields that name a plugin, its parameters or its model file
+#: the LearnConfig fields that name a plugin, its parameters or its model file, or decide which plugins are created
 _PLUGIN_FIELDS = frozenset(
     {
         "robot",
@@ -127,6 +127,13 @@ _PLUGIN_FIELDS = frozenset(
         "explorer_params",
         "residual",
         "residual_path",
+        "hand_detector",
+        "hand_detector_params",
+        "object_detector",
+        "object_detector_params",
+        "extraction_params",
+        "prior",
+        "video",
     }
 )
 
@@ -574,7 +581,17 @@ def _plugin_uses(spec: CampaignSpec) -> tuple[list[_Use], list[_Problem]]:
             cell = dict(zip(names, combo, strict=True))
             c = spec.config_dict(variant, cell)
             at = {key: _origin(spec, variant, cell, key) for key in _FIELDS}
-            for family, field in (("robots", "robot"), ("compressors", "compressor"), ("explorers", "explorer")):
+            families = [("robots", "robot"), ("compressors", "compressor"), ("explorers", "explorer")]
+            if c.get("prior") == "video":
+                families += [("hand_detectors", "hand_detector"), ("object_detectors", "object_detector")]
+                problem = _extraction_problem(c.get("extraction_params") or {}, at["extraction_params"])
+                if problem is not None:
+                    problems.append(problem)
+            video = c.get("video")
+            if c.get("prior", "scripted") != "scripted" and video and not (Path(video) / "scene.json").is_file():
+                what = f"no recording folder with a scene.json at {video!r} (a relative path is read from {Path.cwd()})"
+                problems.append(_Problem(at["video"], f"{at['video']}: {what}"))
+            for family, field in families:
                 table = f"{field}_params"
                 name = str(c.get(field, LearnConfig.model_fields[field].default))
                 params = dict(c.get(table) or {})
@@ -595,6 +612,21 @@ def _plugin_uses(spec: CampaignSpec) -> tuple[list[_Use], list[_Problem]]:
         params = dict(spec.residual.params)
         add(_Use("residuals", spec.residual.plugin, "residual.plugin", params, {}, "residual.params"))
     return list(uses.values()), problems
+
+
+def _extraction_problem(params: dict[str, Any], where: str) -> _Problem | None:
+    """A video prior's ``extraction_params`` checked against ``PriorExtractionConfig``; the first problem, or None."""
+    from pydantic import ValidationError
+
+    from view_core.prior_extract import PriorExtractionConfig
+
+    try:
+        PriorExtractionConfig(**params)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        field = ".".join(str(p) for p in err["loc"])
+        return _Problem(f"{where}.{field}" if field else where, f"{where}: {field or 'value'}: {err['msg']}")
+    return None
 
 
 def _check_use(use: _Use, registry: Registry) -> _Problem | None:

@@ -30,8 +30,10 @@ from view_core.testing.results import CheckReport, CheckResult
 from view_core.testing.robots import check_robot
 from view_core.testing.samplers import check_sampler
 from view_core.testing.synthetic import (
+    DETECTOR_LABELS,
     ExplorationBench,
     KeepEveryK,
+    detector_frames,
     detector_images,
     exploration_bench,
     keep_every_k,
@@ -58,6 +60,8 @@ __all__ = [
     "keep_every_k",
     "synthetic_trajectories",
     "detector_images",
+    "detector_frames",
+    "DETECTOR_LABELS",
     "ExplorationBench",
     "exploration_bench",
 ]

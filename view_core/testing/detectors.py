@@ -1,12 +1,17 @@
 """``check_hand_detector`` and ``check_object_detector``: the contracts of ``HandDetector`` and ``ObjectDetector``.
 
-Both run on the frames of ``synthetic.detector_images`` (coloured shapes on a table, shapes cut by the border,
-noise, a black frame, a 1 x 1 frame; non-square, so swapped axes show). Rules: ``construct`` (``factory()``);
-``detect.type`` (a ``HandDetection`` or None / a list of ``ObjectDetection``); ``detect.boxes`` (every box_px is
-(4,) finite with x0 <= x1 and y0 <= y1 inside the W x H frame; a hand's wrist_px is (2,) inside it; an object's tag
-is a non-empty str); ``detect.score`` (finite, in [0, 1]; objects most confident first); ``detect.empty`` (the
-black frame gives no detection and no error); ``input.unchanged`` (the frame is left as it was);
-``determinism.repeat`` (the same frame twice gives the same detections); and the ``params.*`` rules.
+Both run on the frames of ``synthetic.detector_frames``: the images of ``synthetic.detector_images`` (coloured
+shapes on a table, shapes cut by the border, noise, a black frame, a 1 x 1 frame; non-square, so swapped axes show)
+as recording ``Frame``s that also carry the segmentation a simulator would give them, so a detector that reads the
+image and one that reads the simulator's truth (``sim-truth``) see the same scene. Each frame goes to
+``detect_frame`` (``view_core.interfaces.detect_in_frame``), as prior extraction passes it.
+
+Rules: ``construct`` (``factory()``); ``detect.type`` (a ``HandDetection`` or None / a list of ``ObjectDetection``);
+``detect.boxes`` (every box_px is (4,) finite with x0 <= x1 and y0 <= y1 inside the W x H frame; a hand's wrist_px
+is (2,) inside it; an object's tag is a non-empty str); ``detect.score`` (finite, in [0, 1]; objects most confident
+first); ``detect.empty`` (the black frame gives no detection and no error); ``input.unchanged`` (the frame's arrays
+are left as they were); ``determinism.repeat`` (the same frame twice gives the same detections); and the
+``params.*`` rules.
 """
 
 from __future__ import annotations
@@ -17,19 +22,45 @@ from typing import Any
 
 import numpy as np
 
-from view_core.interfaces import HandDetection, ObjectDetection
+from view_core.interfaces import HandDetection, ObjectDetection, detect_in_frame
+from view_core.recording import Frame
 from view_core.testing.common import check_params, class_name, construct
 from view_core.testing.results import CheckReport, Rules, Violation, ensure
-from view_core.testing.synthetic import detector_images
+from view_core.testing.synthetic import detector_frames
 
 __all__ = ["check_hand_detector", "check_object_detector"]
 
 
-def _detect(detector: Any, name: str, rgb: np.ndarray) -> Any:
+def _detect(detector: Any, name: str, frame: Frame) -> Any:
     try:
-        return detector.detect(rgb)
+        return detect_in_frame(detector, frame)
     except Exception as exc:
-        raise Violation(f"{name} frame: detect raised {type(exc).__name__}: {exc}") from None
+        raise Violation(f"{name} frame: detect_frame raised {type(exc).__name__}: {exc}") from None
+
+
+def _copy(frame: Frame) -> Frame:
+    """The frame with copies of its arrays (so a detector that writes into them changes only the copy)."""
+    seg = frame.segmentation
+    return Frame(
+        index=frame.index,
+        time_s=frame.time_s,
+        rgb=frame.rgb.copy(),
+        depth_m=frame.depth_m.copy(),
+        segmentation=None if seg is None else seg.copy(),
+        segmentation_labels=frame.segmentation_labels,
+    )
+
+
+def _changed(before: Frame, after: Frame) -> list[str]:
+    """The arrays of ``after`` that differ from ``before``'s."""
+    out = []
+    if not np.array_equal(before.rgb, after.rgb):
+        out.append("rgb")
+    if not np.array_equal(before.depth_m, after.depth_m, equal_nan=True):
+        out.append("depth_m")
+    if not np.array_equal(np.asarray(before.segmentation), np.asarray(after.segmentation)):
+        out.append("segmentation")
+    return out
 
 
 def _as_list(out: Any) -> list[Any]:
@@ -92,12 +123,12 @@ def _check(factory: Callable[[], Any], group: str, subject: str | None, hand: bo
     if detector is None:
         return rules.report()
     check_params(rules, type(detector), group)
-    frames = detector_images(seed)
+    frames = detector_frames(seed)
     outputs: dict[str, Any] = {}
 
     def types() -> None:
-        for name, rgb in frames.items():
-            out = _detect(detector, name, rgb.copy())
+        for name, frame in frames.items():
+            out = _detect(detector, name, _copy(frame))
             if hand:
                 ensure(
                     out is None or isinstance(out, HandDetection),
@@ -116,7 +147,7 @@ def _check(factory: Callable[[], Any], group: str, subject: str | None, hand: bo
 
         def boxes() -> None:
             for name, out in outputs.items():
-                height, width = frames[name].shape[:2]
+                height, width = frames[name].height_px, frames[name].width_px
                 for d in _as_list(out):
                     _box(name, d.box_px, width, height)
                     if hand:
@@ -144,7 +175,7 @@ def _check(factory: Callable[[], Any], group: str, subject: str | None, hand: bo
         rules.check("detect.score", scores)
 
     def empty() -> None:
-        out = _detect(detector, "black", np.zeros((96, 128, 3), dtype=np.uint8))
+        out = _detect(detector, "black", _copy(frames["black"]))
         ensure(
             (out is None) if hand else (isinstance(out, list) and not out),
             f"black frame: expected {'None' if hand else '[]'}, got {out!r}",
@@ -153,16 +184,17 @@ def _check(factory: Callable[[], Any], group: str, subject: str | None, hand: bo
     rules.check("detect.empty", empty)
 
     def unchanged() -> None:
-        for name, rgb in frames.items():
-            frame = rgb.copy()
+        for name, original in frames.items():
+            frame = _copy(original)
             _detect(detector, name, frame)
-            ensure(np.array_equal(frame, rgb), f"{name} frame: detect changed the image")
+            changed = _changed(original, frame)
+            ensure(not changed, f"{name} frame: detect_frame changed the frame's {', '.join(changed)}")
 
     rules.check("input.unchanged", unchanged)
 
     def repeat() -> None:
-        for name, rgb in frames.items():
-            a, b = _detect(detector, name, rgb.copy()), _detect(detector, name, rgb.copy())
+        for name, frame in frames.items():
+            a, b = _detect(detector, name, _copy(frame)), _detect(detector, name, _copy(frame))
             ensure(_same(a, b), f"{name} frame: the same image twice gave {a!r} then {b!r}")
 
     rules.check("determinism.repeat", repeat)

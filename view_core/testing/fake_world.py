@@ -9,6 +9,8 @@ subtasks), and it passes ``check_robot``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
@@ -42,6 +44,11 @@ HOME.setflags(write=False)
 SLAB = np.array([0.03, 0.0075, 0.045])
 SLAB.setflags(write=False)
 _TASKS = ("pick", "push", "move")
+#: the cup as the fake camera draws it: a disc of this radius, metres, in this colour (the ``color`` detector's cup)
+CUP_RADIUS_M = 0.03
+CUP_RGB = (217, 20, 20)
+#: with waypoint views, a closed grasp is lifted this far before its sample (the camera's grasp check), metres
+GRASP_CHECK_M = 0.03
 #: hand speed of the scripted demonstrations, m/s, and their sample period, s
 _DEMO_SPEED_MPS = 0.4
 _DEMO_PERIOD_S = 0.05
@@ -160,7 +167,7 @@ class FakeWorld(Robot, Demonstrator):
             prior=prior, task=spec, scene=scene, keyframes=keys, true_waypoints_m=way, camera=self._camera
         )
 
-    def _simulate(self, plan: Plan, cup: np.ndarray) -> RolloutResult:
+    def _simulate(self, plan: Plan, cup: np.ndarray, *, grasp_check_m: float = 0.0) -> RolloutResult:
         cup = cup.copy()
         start = cup.copy()
         held = False
@@ -177,6 +184,7 @@ class FakeWorld(Robot, Demonstrator):
                     held, offset = True, cup - p
                 elif np.all(d <= 0.06):
                     cup = cup + np.r_[np.sign(cup[:2] - p[:2]) * 0.01, 0.0]
+                p = p + np.array([0.0, 0.0, grasp_check_m])  # the grasp check: the closed hand rises
             if held:
                 cup = p + offset
                 cup[2] = max(cup[2], TABLE_Z)
@@ -199,13 +207,48 @@ class FakeWorld(Robot, Demonstrator):
             sim_steps=10 * len(plan),
         )
 
-    def execute(self, plan: Plan, *, render: bool = False) -> RolloutResult:
-        """Visit ``plan`` (clipped into the workspace) from home; ``render`` is accepted and gives no frames."""
+    def execute(
+        self, plan: Plan, *, render: bool = False, waypoint_frames: bool | Sequence[int] = False
+    ) -> RolloutResult:
+        """Visit ``plan`` (clipped into the workspace) from home; ``render`` is accepted and gives no frames;
+        ``waypoint_frames`` draws the camera's view at each waypoint (``views``), a grasp checked by lifting the
+        closed hand ``GRASP_CHECK_M`` before its sample.
+        """
         self._live("execute")
         if not isinstance(plan, Plan):
             raise TypeError(f"FakeWorld.execute: expected a view_core Plan, got {type(plan).__name__}")
         self.executed += 1
-        return self._simulate(plan, self._cup)
+        if not waypoint_frames:
+            return self._simulate(plan, self._cup)
+        result = self._simulate(plan, self._cup, grasp_check_m=GRASP_CHECK_M)
+        rows = (
+            np.arange(len(plan)) if waypoint_frames is True else np.unique(np.asarray(waypoint_frames, dtype=np.int64))
+        )
+        if rows.size and (rows[0] < 0 or rows[-1] >= len(plan)):
+            raise ValueError(f"FakeWorld.execute: waypoint_frames rows must lie in [0, {len(plan)}), got {rows}")
+        rgb, depth = self.views(result.object_positions_m[rows])
+        return replace(result, view_rows=rows, waypoint_rgb=rgb, waypoint_depth_m=depth)
+
+    def views(self, cups_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The down camera's view with the cup at each of ``cups_m`` (M, 3): (M, H, W, 3) uint8 and (M, H, W)
+        float32 metres. A grey table, the cup a red disc of radius ``CUP_RADIUS_M`` whose depth is its top face,
+        ``CUP_RADIUS_M`` above its centre (so a centre-behind-surface depth rule finds the centre).
+        """
+        cam = self._camera
+        h, w = cam.height_px, cam.width_px
+        z_cam = float(cam.world_from_camera[2, 3])
+        rows, cols = np.mgrid[0:h, 0:w]
+        m = cups_m.shape[0]
+        rgb = np.full((m, h, w, 3), 128, dtype=np.uint8)
+        depth = np.full((m, h, w), z_cam - (TABLE_Z - CUP_RADIUS_M), dtype=np.float32)
+        px = cam.project(cups_m)
+        for i in range(m):
+            top = z_cam - (float(cups_m[i, 2]) + CUP_RADIUS_M)
+            r_px = cam.fx_px * CUP_RADIUS_M / top
+            disc = (cols + 0.5 - px[i, 0]) ** 2 + (rows + 0.5 - px[i, 1]) ** 2 <= r_px**2
+            rgb[i][disc] = CUP_RGB
+            depth[i][disc] = top
+        return rgb, depth
 
     def __repr__(self) -> str:
         return f"FakeWorld(chain={self.chain})"

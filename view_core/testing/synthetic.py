@@ -1,5 +1,5 @@
-"""Inputs the checkers feed plugins: synthetic trajectories, a trivial compressor, test images and an exploration
-problem recorded in the fake world.
+"""Inputs the checkers feed plugins: synthetic trajectories, a trivial compressor, test images (and frames with the
+segmentation a simulator would give them) and an exploration problem recorded in the fake world.
 
 Everything here is a pure function of its arguments (seeded), so a checker sees the same inputs on every run.
 """
@@ -18,6 +18,7 @@ from view_core.interfaces import Compressor, ExplorationProblem
 from view_core.learn import observed, prepare_prior
 from view_core.model import Feedback, Plan, Prior, Scene, TaskKind, Trajectory
 from view_core.params import Params
+from view_core.recording import HAND_LABEL, HAND_PALM_LABEL, Frame
 from view_core.reward import RewardModel
 from view_core.split import split_prior
 from view_core.testing.fake_world import FakeWorld
@@ -30,6 +31,8 @@ __all__ = [
     "ExplorationBench",
     "exploration_bench",
     "detector_images",
+    "detector_frames",
+    "DETECTOR_LABELS",
     "BACKGROUND_RGB",
     "SKIN_RGB",
     "RED_RGB",
@@ -41,6 +44,9 @@ BACKGROUND_RGB = (110, 110, 110)
 SKIN_RGB = (224, 172, 138)
 RED_RGB = (200, 30, 30)
 BLUE_RGB = (30, 60, 200)
+#: the segmentation ids of the test images' shapes: the hand's rectangle, its disc (the palm), the cup, the block
+DETECTOR_LABELS: dict[int, str] = {1: HAND_LABEL, 2: HAND_PALM_LABEL, 3: "cup", 4: "block"}
+_HAND, _PALM, _CUP, _BLOCK = 1, 2, 3, 4
 
 
 def _trajectory(times_s: np.ndarray, positions_m: np.ndarray, contact: np.ndarray) -> Trajectory:
@@ -184,10 +190,45 @@ def exploration_bench(
     )
 
 
-def _disc(img: np.ndarray, centre: tuple[float, float], radius: float, rgb: tuple[int, int, int]) -> None:
-    h, w = img.shape[:2]
-    yy, xx = np.mgrid[0:h, 0:w]
-    img[(xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= radius**2] = rgb
+class _Canvas:
+    """An image and its label image, painted together so that each pixel's id names the shape it shows."""
+
+    def __init__(self, height: int, width: int) -> None:
+        self.rgb = np.empty((height, width, 3), dtype=np.uint8)
+        self.rgb[:] = BACKGROUND_RGB
+        self.ids = np.zeros((height, width), dtype=np.uint16)
+
+    def rect(self, rows: slice, cols: slice, rgb: tuple[int, int, int], label: int) -> None:
+        self.rgb[rows, cols] = rgb
+        self.ids[rows, cols] = label
+
+    def disc(self, centre: tuple[float, float], radius: float, rgb: tuple[int, int, int], label: int) -> None:
+        h, w = self.ids.shape
+        yy, xx = np.mgrid[0:h, 0:w]
+        inside = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= radius**2
+        self.rgb[inside] = rgb
+        self.ids[inside] = label
+
+
+def _detector_scenes(seed: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The test scenes by name (``detector_images``): rgb (H, W, 3) uint8, ids (H, W) uint16 (``DETECTOR_LABELS``)."""
+    rng = np.random.default_rng(seed)
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    out["black"] = (np.zeros((96, 128, 3), dtype=np.uint8), np.zeros((96, 128), dtype=np.uint16))
+    scene = _Canvas(96, 128)
+    scene.rect(slice(20, 50), slice(30, 52), SKIN_RGB, _HAND)
+    scene.disc((41, 55), 10, SKIN_RGB, _PALM)
+    scene.rect(slice(40, 70), slice(52, 72), RED_RGB, _CUP)
+    scene.rect(slice(60, 80), slice(95, 115), BLUE_RGB, _BLOCK)
+    out["scene"] = (scene.rgb, scene.ids)
+    edge = _Canvas(120, 80)
+    edge.rect(slice(95, 120), slice(55, 80), RED_RGB, _CUP)
+    edge.rect(slice(100, 120), slice(30, 50), SKIN_RGB, _HAND)
+    edge.rect(slice(0, 15), slice(70, 80), BLUE_RGB, _BLOCK)
+    out["edge"] = (edge.rgb, edge.ids)
+    out["noise"] = (rng.integers(0, 256, (64, 96, 3), dtype=np.uint8), np.zeros((64, 96), dtype=np.uint16))
+    out["tiny"] = (np.full((1, 1, 3), 255, dtype=np.uint8), np.zeros((1, 1), dtype=np.uint16))
+    return out
 
 
 def detector_images(seed: int = 0) -> dict[str, np.ndarray]:
@@ -197,21 +238,22 @@ def detector_images(seed: int = 0) -> dict[str, np.ndarray]:
     cup touching it and a blue block (96 x 128); "edge": the same objects cut by the right and bottom borders
     (120 x 80); "noise": uniform noise (64 x 96); "tiny": a 1 x 1 frame.
     """
-    rng = np.random.default_rng(seed)
-    out: dict[str, np.ndarray] = {"black": np.zeros((96, 128, 3), dtype=np.uint8)}
-    scene = np.empty((96, 128, 3), dtype=np.uint8)
-    scene[:] = BACKGROUND_RGB
-    scene[20:50, 30:52] = SKIN_RGB
-    _disc(scene, (41, 55), 10, SKIN_RGB)
-    scene[40:70, 52:72] = RED_RGB
-    scene[60:80, 95:115] = BLUE_RGB
-    out["scene"] = scene
-    edge = np.empty((120, 80, 3), dtype=np.uint8)
-    edge[:] = BACKGROUND_RGB
-    edge[95:120, 55:80] = RED_RGB
-    edge[100:120, 30:50] = SKIN_RGB
-    edge[0:15, 70:80] = BLUE_RGB
-    out["edge"] = edge
-    out["noise"] = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
-    out["tiny"] = np.full((1, 1, 3), 255, dtype=np.uint8)
-    return out
+    return {name: rgb for name, (rgb, _) in _detector_scenes(seed).items()}
+
+
+def detector_frames(seed: int = 0) -> dict[str, Frame]:
+    """``detector_images`` as recording ``Frame``s (index 0, time 0, no depth: all NaN) that carry the segmentation a
+    simulator would give them: ids ``DETECTOR_LABELS`` exactly under each painted shape ("hand", "hand_palm" for
+    the disc, "cup", "block"), 0 elsewhere and everywhere in "black", "noise" and "tiny".
+    """
+    return {
+        name: Frame(
+            index=0,
+            time_s=0.0,
+            rgb=rgb,
+            depth_m=np.full(ids.shape, np.nan, dtype=np.float32),
+            segmentation=ids,
+            segmentation_labels=dict(DETECTOR_LABELS),
+        )
+        for name, (rgb, ids) in _detector_scenes(seed).items()
+    }

@@ -1,0 +1,243 @@
+"""What the robot's own camera says a rollout did to the object (``LearnConfig.observer = "camera"``).
+
+The paper's reward is agent-agnostic: the object's track in the human's video against its track in the robot's,
+through the same detector. ``CameraObserver.observe(rollout)`` reads only the rollout's RGB-D views on arrival at
+each waypoint (``RolloutResult.waypoint_rgb`` / ``waypoint_depth_m``) and the robot's own hand positions, and
+returns the rollout as the camera reports it: the simulator's object positions, pixels and holding flags replaced
+by measurements. The same code serves a simulated and a real camera; nothing here knows which.
+
+Per waypoint row i:
+
+- the object: the object detector's detections named ``tag`` (the prior's tag); with several, the one nearest the
+  previous row's pixel (the most confident at the first row). Its pixel is the mask centroid (box centre without a
+  mask); its 3-D point is the pixel deprojected at the median valid depth under its mask (``depth_at`` at the pixel
+  without one), then moved half its visible width further along the viewing ray (``object_depth_rule``, as prior
+  extraction does: depth sees the surface facing the camera, a round object's centre lies behind it).
+- occlusion: a row where the tag is not detected (the arm hides it) or has no depth takes the pixel and point of
+  the nearest row where it was measured (the earlier one on a tie) and is flagged in ``occluded``; a rollout in
+  which it is never measured is ``object_lost`` (its rewards are the reward's bound).
+- holding (the explorers' grasp signal): the robot checks each grasp by lifting the closed hand a few centimetres
+  before the grasp row's view (``Robot.execute(waypoint_frames=True)``). At the grasp row g (the first row whose
+  gripper command closes) the grasp held when the object is within ``reach_m`` of the hand and rose at least
+  ``rise_m`` above where it rested at the row before; at a later row i, while the gripper stays closed, when it
+  held at g and the object's position relative to the hand is still what it was at g, within ``follow_tol_m``
+  (it moved with the hand). Rows before the grasp and after a release are not held. (A closed hand that pushes an
+  object along the table keeps it in front of its fingers: moving with the hand alone does not tell holding from
+  pushing, rising does.)
+
+Which rows are viewed (``rows_to_view``, what the learn loop asks the robot to render): rendering is most of a
+viewed rollout's cost, and the approach rows of a plan cannot move the object. Row 0 (the start, the object at
+rest) and every row from the first that may touch the object: the first whose gripper is closed or closes, or
+whose straight path from the previous row (from home for row 0) comes within ``clearance_m`` of the object's
+estimate (the prior's object start). The rows in between are where row 0 saw the object.
+
+``object_start_m`` / ``object_final_m`` are the first and last rows' points (the first row is the plan's start,
+before anything touched the object). The physical judge keeps reading the simulator's state (evaluation only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from view_core.errors import ShapeError
+from view_core.interfaces import ObjectDetection, ObjectDetector
+from view_core.model import Box, Camera, Plan, RolloutResult
+from view_core.params import Params
+from view_core.recording import depth_at
+
+__all__ = ["CameraObserver", "CameraObserverConfig", "Observation", "object_point"]
+
+
+class CameraObserverConfig(Params):
+    """Thresholds of the camera's rollout observation (module docstring); metres and pixels."""
+
+    depth_radius_px: int = Field(3, ge=0, le=50, description="depth_at window for box-only detections, px")
+    object_depth_rule: Literal["centre_behind_surface", "surface"] = Field(
+        "centre_behind_surface", description="the object's 3-D point: its centre behind the visible surface, or it"
+    )
+    reach_m: float = Field(0.08, gt=0, le=1.0, description="a grasp holds only an object this close to the hand, m")
+    rise_m: float = Field(
+        0.015, ge=0, le=1.0, description="a checked grasp held when the object rose this far with the hand, m"
+    )
+    clearance_m: float = Field(
+        0.12, ge=0, le=10.0, description="rows whose path stays this far from the object are not viewed, m"
+    )
+    follow_tol_m: float = Field(
+        0.03, gt=0, le=1.0, description="how far the object may shift relative to the hand and still be held, m"
+    )
+
+
+def object_point(
+    det: ObjectDetection,
+    depth_m: np.ndarray,
+    camera: Camera,
+    *,
+    rule: Literal["centre_behind_surface", "surface"] = "centre_behind_surface",
+    radius_px: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(pixel (2,), point (3,) base frame metres, NaN without depth) of one detection in a depth image (H, W)."""
+    box = np.asarray(det.box_px, dtype=np.float64)
+    if det.centroid_px is not None:
+        pixel = np.asarray(det.centroid_px, dtype=np.float64).reshape(2)
+    else:
+        pixel = np.array([(box[0] + box[2]) / 2.0, (box[1] + box[3]) / 2.0])
+    if det.mask is not None:
+        d = depth_m[np.asarray(det.mask, dtype=bool)]
+        d = d[np.isfinite(d)]
+        z = float(np.median(d)) if d.size else float("nan")
+    else:
+        z = float(depth_at(depth_m, pixel[None, :], radius_px=radius_px)[0])
+    if not np.isfinite(z):
+        return pixel, np.full(3, np.nan)
+    point = camera.deproject(pixel[None, :], np.array([z]))[0]
+    if rule == "centre_behind_surface":
+        width_m = min((box[2] - box[0]) * z / camera.fx_px, (box[3] - box[1]) * z / camera.fy_px)
+        ray = point - camera.world_from_camera[:3, 3]
+        norm = float(np.linalg.norm(ray))
+        if width_m > 0 and norm > 0:
+            point = point + ray * (width_m / 2.0 / norm)
+    return pixel, np.asarray(point, dtype=np.float64)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Observation:
+    """A rollout as the camera reports it (``rollout``) and, per row (M,), the viewed rows the object was hidden at."""
+
+    rollout: RolloutResult
+    occluded: np.ndarray
+
+
+def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
+    """The distance, metres, from point p (3,) to the segment a-b."""
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(a + t * ab - p))
+
+
+def _fill_nearest(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Rows not ``known`` take the nearest known row's value (the earlier on a tie)."""
+    out = values.copy()
+    idx = np.flatnonzero(known)
+    for i in np.flatnonzero(~known):
+        out[i] = values[idx[np.argmin(np.abs(idx - i) * 2 + (idx > i))]]
+    return out
+
+
+class CameraObserver:
+    """Measures the object named ``tag`` in a rollout's waypoint views with ``detector`` (module docstring)."""
+
+    def __init__(
+        self, detector: ObjectDetector, camera: Camera, tag: str, config: CameraObserverConfig | None = None
+    ) -> None:
+        self.detector = detector
+        self.camera = camera
+        self.tag = tag
+        self.config = config or CameraObserverConfig()
+
+    def _pick(self, dets: list[ObjectDetection], last_px: np.ndarray | None) -> ObjectDetection | None:
+        mine = [d for d in dets if d.tag == self.tag]
+        if not mine:
+            return None
+        if last_px is None or len(mine) == 1:
+            return mine[0]
+
+        def dist(d: ObjectDetection) -> float:
+            b = np.asarray(d.box_px, dtype=np.float64)
+            c = d.centroid_px if d.centroid_px is not None else np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2])
+            return float(np.linalg.norm(np.asarray(c, dtype=np.float64) - last_px))
+
+        return min(mine, key=dist)
+
+    def rows_to_view(self, plan: Plan, home_m: np.ndarray, object_m: np.ndarray, workspace: Box) -> np.ndarray:
+        """(K,) the rows of ``plan`` to render (module docstring); ``object_m`` (3,) the object's estimate."""
+        pos = workspace.clip(np.asarray(plan.positions_m, dtype=np.float64))
+        obj = np.asarray(object_m, dtype=np.float64).reshape(3)
+        n = pos.shape[0]
+        first, prev = n - 1, np.asarray(home_m, dtype=np.float64).reshape(3)
+        for i in range(n):
+            if plan.gripper[i] >= 0.5 or _segment_distance(prev, pos[i], obj) <= self.config.clearance_m:
+                first = i
+                break
+            prev = pos[i]
+        return np.unique(np.r_[0, np.arange(first, n)]).astype(np.int64)
+
+    def measure(self, rgb: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, 2) pixels and (M, 3) points of the tag in views (M, H, W, 3) / (M, H, W); NaN rows where unseen."""
+        m = rgb.shape[0]
+        pixels, points = np.full((m, 2), np.nan), np.full((m, 3), np.nan)
+        last: np.ndarray | None = None
+        cfg = self.config
+        for i in range(m):
+            det = self._pick(list(self.detector.detect(rgb[i])), last)
+            if det is None:
+                continue
+            pixel, point = object_point(
+                det, depth_m[i], self.camera, rule=cfg.object_depth_rule, radius_px=cfg.depth_radius_px
+            )
+            pixels[i], points[i], last = pixel, point, pixel
+        return pixels, points
+
+    def observe(self, rollout: RolloutResult, gripper: np.ndarray) -> Observation:
+        """The rollout as the camera reports it; ``gripper`` (M,) the plan's commands in [0, 1]."""
+        rgb, depth = rollout.waypoint_rgb, rollout.waypoint_depth_m
+        if rgb is None or depth is None:
+            raise ShapeError(
+                "CameraObserver.observe: the rollout has no waypoint views; execute the plan with waypoint_frames=True"
+            )
+        m = len(rollout)
+        g = np.asarray(gripper, dtype=np.float64).reshape(-1)
+        if g.shape != (m,):
+            raise ShapeError(f"CameraObserver.observe: gripper expected ({m},), got {g.shape}")
+        rows = np.arange(m) if rollout.view_rows is None else np.asarray(rollout.view_rows)
+        if rows.size == 0 or rows[0] != 0:
+            raise ShapeError(f"CameraObserver.observe: the views must include row 0, got rows {rows.tolist()}")
+        viewed_px, viewed_m = self.measure(rgb, depth)
+        # a row not viewed is where the last viewed row before it saw the object (rows_to_view)
+        last = np.searchsorted(rows, np.arange(m), side="right") - 1
+        pixels, points = viewed_px[last], viewed_m[last]
+        viewed = np.zeros(m, dtype=bool)
+        viewed[rows] = True
+        seen = np.all(np.isfinite(points), axis=1)
+        occluded = ~seen & viewed
+        lost = not seen.any()
+        if lost:
+            points = np.tile(np.asarray(rollout.ee_positions_m[0], dtype=np.float64), (m, 1))
+            pixels = self.camera.project(points)
+        else:
+            points = _fill_nearest(points, seen)
+            pixels = _fill_nearest(pixels, seen)
+        holding = self._holding(points, np.asarray(rollout.ee_positions_m), g)
+        observed = replace(
+            rollout,
+            object_positions_m=points,
+            object_pixels=pixels,
+            holding=holding & (not lost),
+            object_start_m=points[0],
+            object_final_m=points[-1],
+            object_lost=lost,
+        )
+        return Observation(rollout=observed, occluded=occluded)
+
+    def _holding(self, obj_m: np.ndarray, ee_m: np.ndarray, gripper: np.ndarray) -> np.ndarray:
+        m = obj_m.shape[0]
+        held = np.zeros(m, dtype=bool)
+        closed = gripper >= 0.5
+        cfg = self.config
+        g: int | None = None
+        grasped = False
+        for i in range(m):
+            if not closed[i]:
+                g = None
+                continue
+            if g is None:
+                g = i
+                rest = obj_m[max(i - 1, 0)]
+                near = float(np.linalg.norm(obj_m[g] - ee_m[g])) <= cfg.reach_m
+                grasped = near and float(obj_m[g, 2] - rest[2]) >= cfg.rise_m
+            offset_g = obj_m[g] - ee_m[g]
+            held[i] = grasped and float(np.linalg.norm((obj_m[i] - ee_m[i]) - offset_g)) <= cfg.follow_tol_m
+        return held
