@@ -10,4 +10,8 @@ PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q torch==2.13.0
-.venv/bin/python -m pip install -q -e '.[all,dev]'
+.venv/bin/python -m pip install -q -e '.[all,dev,realsense]'
+# pyrealsense2 loads the system's libusb-1.0 (Debian: libusb-1.0-0); without it the RealSense tests are skipped
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    { apt-get update -qq && apt-get install -y -qq libusb-1.0-0 >/dev/null; } || echo "setup.sh: could not install libusb-1.0-0" >&2
+fi

@@ -18,12 +18,13 @@ Per waypoint row i:
   which it is never measured is ``object_lost`` (its rewards are the reward's bound).
 - holding (the explorers' grasp signal): the robot checks each grasp by lifting the closed hand a few centimetres
   before the grasp row's view (``Robot.execute(waypoint_frames=True)``). At the grasp row g (the first row whose
-  gripper command closes) the grasp held when the object is within ``reach_m`` of the hand and rose at least
-  ``rise_m`` above where it rested at the row before; at a later row i, while the gripper stays closed, when it
-  held at g and the object's position relative to the hand is still what it was at g, within ``follow_tol_m``
-  (it moved with the hand). Rows before the grasp and after a release are not held. (A closed hand that pushes an
-  object along the table keeps it in front of its fingers: moving with the hand alone does not tell holding from
-  pushing, rising does.)
+  gripper command closes) the grasp held when the object is within ``reach_m`` of the hand and its lowest visible
+  point (the ``bottom_quantile`` of its mask pixels' heights, deprojected: the base a lifted object shows, where its
+  centroid would sink as the fingers hide its top) rose at least ``rise_m`` above where it was at the row before; at a
+  later row i, while the gripper stays closed, when it held at g and the object's position relative to the hand is
+  still what it was at g, within ``follow_tol_m`` (it moved with the hand). Rows before the grasp and after a release
+  are not held. (A closed hand that pushes an object along the table keeps it in front of its fingers: moving with the
+  hand alone does not tell holding from pushing, rising does.)
 
 Which rows are viewed (``rows_to_view``, what the learn loop asks the robot to render): rendering is most of a
 viewed rollout's cost, and the approach rows of a plan cannot move the object. Row 0 (the start, the object at
@@ -61,7 +62,10 @@ class CameraObserverConfig(Params):
     )
     reach_m: float = Field(0.08, gt=0, le=1.0, description="a grasp holds only an object this close to the hand, m")
     rise_m: float = Field(
-        0.015, ge=0, le=1.0, description="a checked grasp held when the object rose this far with the hand, m"
+        0.015, ge=0, le=1.0, description="a checked grasp held when the object's base rose this far with the hand, m"
+    )
+    bottom_quantile: float = Field(
+        0.05, ge=0, le=0.5, description="the object's base: this quantile of its mask pixels' heights"
     )
     clearance_m: float = Field(
         0.12, ge=0, le=10.0, description="rows whose path stays this far from the object are not viewed, m"
@@ -165,10 +169,12 @@ class CameraObserver:
             prev = pos[i]
         return np.unique(np.r_[0, np.arange(first, n)]).astype(np.int64)
 
-    def measure(self, rgb: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(M, 2) pixels and (M, 3) points of the tag in views (M, H, W, 3) / (M, H, W); NaN rows where unseen."""
+    def measure(self, rgb: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(M, 2) pixels, (M, 3) points and (M,) base heights (metres) of the tag in views (M, H, W, 3) /
+        (M, H, W); NaN where unseen (a base height also where the detection has no mask).
+        """
         m = rgb.shape[0]
-        pixels, points = np.full((m, 2), np.nan), np.full((m, 3), np.nan)
+        pixels, points, bottoms = np.full((m, 2), np.nan), np.full((m, 3), np.nan), np.full(m, np.nan)
         last: np.ndarray | None = None
         cfg = self.config
         for i in range(m):
@@ -179,7 +185,19 @@ class CameraObserver:
                 det, depth_m[i], self.camera, rule=cfg.object_depth_rule, radius_px=cfg.depth_radius_px
             )
             pixels[i], points[i], last = pixel, point, pixel
-        return pixels, points
+            bottoms[i] = self._bottom(det, depth_m[i])
+        return pixels, points, bottoms
+
+    def _bottom(self, det: ObjectDetection, depth_m: np.ndarray) -> float:
+        if det.mask is None:
+            return float("nan")
+        rows, cols = np.nonzero(np.asarray(det.mask, dtype=bool))
+        d = depth_m[rows, cols].astype(np.float64)
+        ok = np.isfinite(d)
+        if not ok.any():
+            return float("nan")
+        uv = np.stack([cols[ok] + 0.5, rows[ok] + 0.5], axis=1)
+        return float(np.quantile(self.camera.deproject(uv, d[ok])[:, 2], self.config.bottom_quantile))
 
     def observe(self, rollout: RolloutResult, gripper: np.ndarray) -> Observation:
         """The rollout as the camera reports it; ``gripper`` (M,) the plan's commands in [0, 1]."""
@@ -195,10 +213,10 @@ class CameraObserver:
         rows = np.arange(m) if rollout.view_rows is None else np.asarray(rollout.view_rows)
         if rows.size == 0 or rows[0] != 0:
             raise ShapeError(f"CameraObserver.observe: the views must include row 0, got rows {rows.tolist()}")
-        viewed_px, viewed_m = self.measure(rgb, depth)
+        viewed_px, viewed_m, viewed_base = self.measure(rgb, depth)
         # a row not viewed is where the last viewed row before it saw the object (rows_to_view)
         last = np.searchsorted(rows, np.arange(m), side="right") - 1
-        pixels, points = viewed_px[last], viewed_m[last]
+        pixels, points, base_z = viewed_px[last], viewed_m[last], viewed_base[last]
         viewed = np.zeros(m, dtype=bool)
         viewed[rows] = True
         seen = np.all(np.isfinite(points), axis=1)
@@ -210,7 +228,8 @@ class CameraObserver:
         else:
             points = _fill_nearest(points, seen)
             pixels = _fill_nearest(pixels, seen)
-        holding = self._holding(points, np.asarray(rollout.ee_positions_m), g)
+        base_z = _fill_nearest(base_z, np.isfinite(base_z)) if np.isfinite(base_z).any() else points[:, 2]
+        holding = self._holding(points, base_z, np.asarray(rollout.ee_positions_m), g)
         observed = replace(
             rollout,
             object_positions_m=points,
@@ -222,7 +241,7 @@ class CameraObserver:
         )
         return Observation(rollout=observed, occluded=occluded)
 
-    def _holding(self, obj_m: np.ndarray, ee_m: np.ndarray, gripper: np.ndarray) -> np.ndarray:
+    def _holding(self, obj_m: np.ndarray, base_z: np.ndarray, ee_m: np.ndarray, gripper: np.ndarray) -> np.ndarray:
         m = obj_m.shape[0]
         held = np.zeros(m, dtype=bool)
         closed = gripper >= 0.5
@@ -235,9 +254,8 @@ class CameraObserver:
                 continue
             if g is None:
                 g = i
-                rest = obj_m[max(i - 1, 0)]
                 near = float(np.linalg.norm(obj_m[g] - ee_m[g])) <= cfg.reach_m
-                grasped = near and float(obj_m[g, 2] - rest[2]) >= cfg.rise_m
+                grasped = near and float(base_z[g] - base_z[max(i - 1, 0)]) >= cfg.rise_m
             offset_g = obj_m[g] - ee_m[g]
             held[i] = grasped and float(np.linalg.norm((obj_m[i] - ee_m[i]) - offset_g)) <= cfg.follow_tol_m
         return held

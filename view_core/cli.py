@@ -36,6 +36,21 @@ def _json_line(obj: Any) -> None:
     sys.stdout.flush()
 
 
+def _robot_params(args: argparse.Namespace) -> dict[str, Any]:
+    """The robot's parameters from --robot-config, --run-dir and --resume (a robot that takes no run_dir, such as
+    pybullet-panda, refuses them by name when it is created).
+    """
+    params: dict[str, Any] = {}
+    if args.robot_config:
+        params["robot_config"] = args.robot_config
+    if args.resume and not args.run_dir:
+        args.parser.error("--resume needs --run-dir, the run to continue")
+    if args.run_dir:
+        params["run_dir"] = args.run_dir
+        params["resume"] = bool(args.resume)
+    return params
+
+
 def _cmd_learn(args: argparse.Namespace) -> int:
     from view_core.config import LearnConfig
     from view_core.learn import RolloutRecord, run_trial
@@ -64,7 +79,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     config = LearnConfig(
         task=task,
         robot=args.robot,
-        robot_params={"robot_config": args.robot_config} if args.robot_config else {},
+        robot_params=_robot_params(args),
         observer=args.observer,
         compressor=args.compressor,
         explorer=args.explorer,
@@ -188,6 +203,18 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--robot", default="pybullet-panda", help="robot plugin (pybullet-panda; ur10-zenoh)")
     learn.add_argument(
         "--robot-config", default=None, metavar="TOML", help="the robot's config file (ur10-zenoh: a client.toml)"
+    )
+    learn.add_argument(
+        "--run-dir",
+        default=None,
+        metavar="DIR",
+        help="store every executed rollout here, so that an interrupted real-robot run can be resumed (ur10-zenoh)",
+    )
+    learn.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --run-dir: its stored rollouts are replayed without moving the arm, with the "
+        "same arguments and seed as the run it continues",
     )
     learn.add_argument(
         "--observer",

@@ -42,16 +42,17 @@ Contact (the demonstrator touches an object), per object name, from proximity an
   position relative to the object (wrist minus object point) stays within ``grip_tol_m`` of what it was at the
   motion's first (last) frame: a holding hand keeps its place on the object while both are still, before the lift and
   after the put-down; an approaching or retreating hand does not. Frames without both points extend it too;
-- motion timing (``contact_timing = "motion"``, the default): onset is then moved to the object's motion onset in
-  the image, the frame after the last one (walking back from the 3-D motion's first frame) whose pixel is within
-  ``still_px`` (0.75 px) of its rest pixel before the run; release to its motion end, the frame before the first
-  one (from the 3-D motion's last frame) within ``still_px`` of its rest pixel after the run. The 2-D track is
-  far less noisy than depth; a grasp completes as the object starts to move and a release begins as it stops (a
-  hand that closes or opens on a still object is not yet, or no longer, holding it). Kept: the grip extension at
-  a video's first or last frame (a hand still holding then). Measured on simulated demonstrations
-  (``benchmarks/video_prior.py``): onset -1 to +2 frames, release 0 to +1; the grip extension alone was 9-10
-  frames early at onset and 2-8 late at a release. A hand that holds an object still before lifting it is
-  counted from the lift: ``"grip"`` keeps the grip extension for such videos;
+- motion timing (``contact_timing = "motion"``, the default): onset is then moved to the object's motion onset in the
+  image, the last frame (walking back from the 3-D motion's first frame) whose pixel is within ``still_px`` (0.75 px)
+  of its rest pixel before the run (the grasp is complete by the frame before the object visibly moves); release to
+  its motion end, the frame before the first one (from the 3-D motion's last frame) within ``still_px`` of its rest
+  pixel after the run. The 2-D track is far less noisy than depth; a grasp completes as the object starts to move and
+  a release begins as it stops (a hand that closes or opens on a still object is not yet, or no longer, holding it).
+  Kept: the grip extension at a video's first or last frame (a hand still holding then). Measured on simulated
+  demonstrations (``benchmarks/video_prior.py``, 150 recordings): onset -2 to +2 frames, release 0 to +1 (the frame
+  after the last still one gave -1 to +3: 144 of 150 within 2 frames); the grip extension alone was 9-10 frames early
+  at onset and 2-8 late at a release. A hand that holds an object still before lifting it is counted from the lift:
+  ``"grip"`` keeps the grip extension for such videos;
 - minimum duration: a contact shorter than ``min_contact_s`` is dropped.
 
 The contact channel is the union over names; ``gripper`` (the robot's command) is ``contact`` as 0/1.
@@ -343,7 +344,7 @@ def _motion_bounds(
     if first > 0:  # a hand already on the object when the video starts keeps its grip extension
         still = _still_frame(px, start, range(core_first, a - 1, -1), cfg.still_px)
         if still is not None:
-            first = min(still + 1, core_first)
+            first = min(still, core_first)
     if last < n - 1:  # a hand still on the object when the video ends keeps it
         still = _still_frame(px, end, range(core_last, b + 1), cfg.still_px)
         if still is not None:

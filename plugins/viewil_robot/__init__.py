@@ -3,8 +3,14 @@
 - ``RobotHost`` (``viewil robot-host --config host.toml``): serves one robot under ``viewil/robots/<name>/`` with
   the queryables info, state, execute, home, reset and reset-done; checks every command against its ``Limits`` before
   anything moves; one command at a time; stops the arm when the commanding client vanishes or a plan runs past its
-  time. Backends: ``SimBackend`` (any Robot plugin through the registry, ``pybullet-panda`` by default) behind the
-  ``Backend`` interface.
+  time; ``stop`` stops a motion at once. Backends behind the ``Backend`` interface: ``SimBackend`` (any Robot plugin
+  through the registry, ``pybullet-panda`` by default) and ``UrRtdeBackend`` (``ur_rtde_backend``: a UR arm and a
+  Robotiq gripper; ur_rtde imported on connect, ``pip install 'viewil[ur]'``).
+- Authentication and access (``config``, ``transport.access_control``): Zenoh user/password and mutual TLS on both
+  sides; the host's ``[access]`` lets operators command and observers only read. ``python -m viewil_robot.certs DIR``
+  writes a test CA, host and client certificates and passwords.
+- Resumable runs (``runlog``): ``ZenohRobot(run_dir=..., resume=...)`` stores each executed rollout and, resumed,
+  hands the stored ones back without moving the arm. Ctrl-C during a command sends ``stop`` before it propagates.
 - ``ZenohRobot`` (entry point ``viewil.robots: ur10-zenoh``): the ``view_core`` Robot that talks to a host.
 - ``wire``: the versioned msgpack messages and their strict schemas; ``limits``: the safety limits;
   ``config``: ``HostConfig`` and ``ClientConfig`` from TOML; ``errors``: what goes wrong, by kind.
@@ -19,11 +25,14 @@ from viewil_robot.errors import (
     LimitError,
     MotionAbortedError,
     RemoteRobotError,
+    RequestDeniedError,
     RequestRefusedError,
     RobotBusyError,
+    RobotFaultError,
     RobotHostLostError,
     RobotHostUnreachableError,
     RobotRequestTimeoutError,
+    RunLogError,
     WireError,
 )
 from viewil_robot.host import RobotHost
@@ -54,4 +63,7 @@ __all__ = [
     "RobotHostUnreachableError",
     "RobotHostLostError",
     "RobotRequestTimeoutError",
+    "RequestDeniedError",
+    "RobotFaultError",
+    "RunLogError",
 ]

@@ -5,6 +5,15 @@ keys), read from TOML files.
 and connect to ("tcp/127.0.0.1:7447"; a router's address in client mode), multicast scouting (off by default, so a
 host is only reached where its endpoints say) and the link lease: a peer that stops answering for ``lease_ms`` is
 dropped, so a vanished or frozen client stops the arm within about that time.
+
+Authentication (both optional, both may be on): ``[zenoh.auth]``, Zenoh's user/password (``transport/auth/usrpwd``:
+the host holds a ``dictionary_file`` of ``user:password`` lines, a client its ``user`` and ``password_file``), and
+``[zenoh.tls]``, mutual TLS (``transport/link/tls``: one root CA, the host's listen certificate and key, a client's
+connect certificate and key, ``enable_mtls``; endpoints then are ``tls/...``). The host's ``[access]`` table names
+who may command the arm (``operators``) and who may only read its info and state (``observers``); the host turns it
+into Zenoh's ``access_control`` policy (``viewil_robot.transport.access_control``), matching an identity by its
+certificate's common name and/or its user name, whichever authentication is on. ``python -m viewil_robot.certs DIR``
+writes test credentials. Relative file paths in a config file are relative to that file's folder.
 """
 
 from __future__ import annotations
@@ -14,7 +23,8 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field
+import numpy as np
+from pydantic import Field, model_validator
 
 from view_core.errors import ConfigError
 from view_core.params import Params, parse_params
@@ -22,11 +32,16 @@ from viewil_robot.limits import Limits
 
 __all__ = [
     "ZenohSettings",
+    "UserPasswordSettings",
+    "TlsSettings",
+    "AccessSettings",
     "SimBackendConfig",
+    "UrRtdeBackendConfig",
     "ResetSettings",
     "HostConfig",
     "ClientConfig",
     "read_toml",
+    "check_files",
     "load_host_config",
     "load_client_config",
     "ID_PATTERN",
@@ -39,24 +54,187 @@ ENDPOINT_PATTERN = r"^(tcp|udp|tls|quic|ws|unixsock-stream)/[^\s]{1,250}$"
 Endpoint = Annotated[str, Field(pattern=ENDPOINT_PATTERN)]
 
 
+Path_ = Annotated[str, Field(min_length=1, max_length=4096)]
+
+
+def _resolved(path: str | None, base: Path | None) -> str | None:
+    if path is None or base is None:
+        return path
+    p = Path(path).expanduser()
+    return str(p if p.is_absolute() else (base / p).resolve())
+
+
+class UserPasswordSettings(Params):
+    """Zenoh user/password authentication (``transport/auth/usrpwd``).
+
+    A client sets ``user`` and ``password_file`` (a file holding the password alone; ``password`` inline is accepted
+    for tests) and is admitted only by a host whose ``dictionary_file`` (``user:password`` lines, or
+    ``user:<sha256 hex of the password>``) lists it; a peer that presents nothing or a wrong password gets no session.
+    """
+
+    user: str | None = Field(None, pattern=ID_PATTERN, description="this side's user name (a client's identity)")
+    password_file: Path_ | None = Field(None, description="file holding this side's password")
+    password: str | None = Field(None, min_length=1, max_length=1024, description="the password inline (tests)")
+    dictionary_file: Path_ | None = Field(None, description="the host's file of accepted user:password lines")
+
+    @model_validator(mode="after")
+    def _complete(self) -> UserPasswordSettings:
+        if self.password is not None and self.password_file is not None:
+            raise ValueError("give password or password_file, not both")
+        has_password = self.password is not None or self.password_file is not None
+        if (self.user is None) != (not has_password):
+            raise ValueError("user and a password (password_file) come together")
+        if self.user is None and self.dictionary_file is None:
+            raise ValueError("set user and password_file (a client), dictionary_file (a host), or both")
+        return self
+
+    def secret(self) -> str | None:
+        """The password (read from ``password_file``, its surrounding whitespace stripped)."""
+        if self.password_file is None:
+            return self.password
+        text = _read_text(self.password_file, "zenoh.auth.password_file").strip()
+        if not text:
+            raise ConfigError(f"zenoh.auth.password_file: {self.password_file} is empty", key="password_file")
+        return text
+
+    def resolve(self, base: Path | None) -> UserPasswordSettings:
+        return self.model_copy(
+            update={
+                "password_file": _resolved(self.password_file, base),
+                "dictionary_file": _resolved(self.dictionary_file, base),
+            }
+        )
+
+
+class TlsSettings(Params):
+    """Mutual TLS (``transport/link/tls``): PEM files. The host sets ``listen_certificate`` / ``listen_private_key``,
+    a client ``connect_certificate`` / ``connect_private_key``; both the ``root_ca_certificate`` that signed the
+    other side's certificate. With ``enable_mtls`` (the default) a peer without a certificate from that CA gets no
+    session; ``verify_name_on_connect``: a client checks that the host's certificate names the address it dials.
+    """
+
+    root_ca_certificate: Path_ = Field(description="the CA certificate both sides' certificates are signed by")
+    listen_certificate: Path_ | None = Field(None, description="the host's certificate")
+    listen_private_key: Path_ | None = Field(None, description="the host's private key")
+    connect_certificate: Path_ | None = Field(None, description="a client's certificate")
+    connect_private_key: Path_ | None = Field(None, description="a client's private key")
+    enable_mtls: bool = Field(True, description="each side must present a certificate from the CA")
+    verify_name_on_connect: bool = Field(True, description="the host's certificate must name the dialled address")
+
+    @model_validator(mode="after")
+    def _pairs(self) -> TlsSettings:
+        for side in ("listen", "connect"):
+            cert, key = getattr(self, f"{side}_certificate"), getattr(self, f"{side}_private_key")
+            if (cert is None) != (key is None):
+                raise ValueError(f"{side}_certificate and {side}_private_key come together")
+        return self
+
+    def resolve(self, base: Path | None) -> TlsSettings:
+        names = ("root_ca_certificate", "listen_certificate", "listen_private_key", "connect_certificate")
+        return self.model_copy(update={k: _resolved(getattr(self, k), base) for k in (*names, "connect_private_key")})
+
+
 class ZenohSettings(Params):
-    """The zenoh session: ``mode``, ``listen`` / ``connect`` endpoints, ``multicast_scouting``, ``lease_ms``."""
+    """The zenoh session: ``mode``, ``listen`` / ``connect`` endpoints, ``multicast_scouting``, ``lease_ms``, and
+    the optional ``auth`` (user/password) and ``tls`` (mutual TLS) of the module docstring.
+    """
 
     mode: Literal["peer", "client"] = Field("peer", description="peer-to-peer, or client of a zenoh router")
     listen: tuple[Endpoint, ...] = Field((), max_length=16, description="endpoints to listen on")
     connect: tuple[Endpoint, ...] = Field((), max_length=16, description="endpoints to connect to")
     multicast_scouting: bool = Field(False, description="find peers by UDP multicast (off: only the endpoints)")
     lease_ms: int = Field(1000, ge=100, le=60_000, description="a silent peer is dropped after this long")
+    auth: UserPasswordSettings | None = Field(None, description="user/password authentication")
+    tls: TlsSettings | None = Field(None, description="mutual TLS")
+
+    @model_validator(mode="after")
+    def _tls_endpoints(self) -> ZenohSettings:
+        secure = ("tls/", "quic/")
+        for side in ("listen", "connect"):
+            for ep in getattr(self, side):
+                if self.tls is not None and not ep.startswith(secure):
+                    raise ValueError(f"{side}: {ep!r} is not a tls/ (or quic/) endpoint, but [zenoh.tls] is set")
+                if self.tls is None and ep.startswith(secure):
+                    raise ValueError(f"{side}: {ep!r} needs a [zenoh.tls] table (certificates)")
+        if self.tls is not None and self.tls.enable_mtls:
+            if self.listen and self.tls.listen_certificate is None:
+                raise ValueError("tls: listening with mutual TLS needs listen_certificate and listen_private_key")
+            if self.connect and self.tls.connect_certificate is None:
+                raise ValueError("tls: connecting with mutual TLS needs connect_certificate and connect_private_key")
+        return self
+
+    def resolve(self, base: Path | None) -> ZenohSettings:
+        """A copy whose relative file paths are taken relative to ``base`` (a config file's folder)."""
+        return self.model_copy(
+            update={
+                "auth": None if self.auth is None else self.auth.resolve(base),
+                "tls": None if self.tls is None else self.tls.resolve(base),
+            }
+        )
+
+    def files(self) -> dict[str, str]:
+        """The files this session reads, by config field (checked before zenoh opens, for a clear message)."""
+        out: dict[str, str] = {}
+        for table, obj in (("auth", self.auth), ("tls", self.tls)):
+            if obj is None:
+                continue
+            for k in type(obj).model_fields:
+                value = getattr(obj, k)
+                if k.endswith(("_file", "_certificate", "_private_key")) and isinstance(value, str):
+                    out[f"zenoh.{table}.{k}"] = value
+        return out
 
     def zenoh_json(self) -> dict[str, str]:
         """The zenoh config keys and their JSON5 values (``zenoh.Config.insert_json5``)."""
-        return {
+        out = {
             "mode": json.dumps(self.mode),
             "listen/endpoints": json.dumps(list(self.listen)),
             "connect/endpoints": json.dumps(list(self.connect)),
             "scouting/multicast/enabled": json.dumps(self.multicast_scouting),
             "transport/link/tx/lease": json.dumps(self.lease_ms),
         }
+        if self.auth is not None:
+            usrpwd = "transport/auth/usrpwd"
+            secret = self.auth.secret()
+            if self.auth.user is not None and secret is not None:
+                out[f"{usrpwd}/user"] = json.dumps(self.auth.user)
+                out[f"{usrpwd}/password"] = json.dumps(secret)
+            if self.auth.dictionary_file is not None:
+                out[f"{usrpwd}/dictionary_file"] = json.dumps(self.auth.dictionary_file)
+        if self.tls is not None:
+            tls = "transport/link/tls"
+            for k in type(self.tls).model_fields:
+                value = getattr(self.tls, k)
+                if value is not None:
+                    out[f"{tls}/{k}"] = json.dumps(value)
+        return out
+
+
+class AccessSettings(Params):
+    """``[access]``: who may do what on this host (Zenoh ``access_control``, default deny).
+
+    operators: the identities that may send execute, home, reset, reset-done and stop (and read); observers: the
+    identities that may only read info and state. An identity is a certificate common name (with ``[zenoh.tls]``)
+    and/or a user name (with ``[zenoh.auth]``): with both on, a peer must match on both. Anyone else that gets a
+    session is denied everything.
+    """
+
+    enabled: bool = Field(True, description="apply the policy (off: every authenticated peer may do everything)")
+    operators: tuple[Annotated[str, Field(pattern=ID_PATTERN)], ...] = Field(
+        (), max_length=64, description="identities that may command the arm"
+    )
+    observers: tuple[Annotated[str, Field(pattern=ID_PATTERN)], ...] = Field(
+        (), max_length=64, description="identities that may read info and state only"
+    )
+
+    @model_validator(mode="after")
+    def _disjoint(self) -> AccessSettings:
+        both = sorted(set(self.operators) & set(self.observers))
+        if both:
+            raise ValueError(f"{', '.join(both)} listed both as operator and as observer")
+        if self.enabled and not self.operators:
+            raise ValueError("operators: at least one identity may command the arm when access control is on")
+        return self
 
 
 class SimBackendConfig(Params):
@@ -72,13 +250,46 @@ class SimBackendConfig(Params):
     pace_real_time: bool = Field(False, description="deliver results no faster than the simulated motion")
 
 
+class UrRtdeBackendConfig(Params):
+    """The ``ur-rtde`` backend: a UR arm through ur_rtde's RTDE interfaces, a Robotiq gripper through its URCap
+    socket (``viewil_robot.ur_rtde_backend``; ``examples/robot/host-ur10.toml`` documents each field).
+    """
+
+    kind: Literal["ur-rtde"]
+    robot_ip: str = Field(min_length=1, max_length=253, description="the UR controller's address")
+    rtde_frequency_hz: float = Field(500.0, gt=0, le=500, description="RTDE update rate (UR10e: up to 500)")
+    home_position_m: tuple[float, float, float] = Field(description="the TCP at home, metres, base frame")
+    tool_rotvec_rad: tuple[float, float, float] = Field(
+        description="the TCP's fixed orientation for every waypoint, a rotation vector (radians, base frame)"
+    )
+    workspace_lower_m: tuple[float, float, float] = Field(description="where the arm may go, lower corner")
+    workspace_upper_m: tuple[float, float, float] = Field(description="upper corner")
+    blend_m: float = Field(0.01, ge=0, le=0.1, description="blend radius between waypoints (capped per segment)")
+    home_speed_mps: float = Field(0.1, gt=0, le=1.0, description="TCP speed of the move home (within the limits)")
+    home_accel_mps2: float = Field(0.5, gt=0, le=5.0, description="TCP acceleration of the move home")
+    watchdog_min_hz: float = Field(10.0, gt=0, le=500, description="ur_rtde watchdog: stop without kicks this often")
+    poll_s: float = Field(0.008, gt=0, le=0.1, description="how often a motion checks its stop and the arm's state")
+    stop_decel_mps2: float = Field(2.0, gt=0, le=10, description="stopL's deceleration, m/s^2")
+    gripper: Literal["robotiq", "none"] = Field("robotiq", description="the gripper (Robotiq over the URCap socket)")
+    gripper_port: int = Field(63352, ge=1, le=65535, description="the Robotiq URCap's socket port")
+    gripper_open_pos: int = Field(0, ge=0, le=255, description="Robotiq position of command 0 (open)")
+    gripper_closed_pos: int = Field(255, ge=0, le=255, description="Robotiq position of command 1 (closed)")
+    gripper_speed: int = Field(255, ge=0, le=255, description="Robotiq speed (0-255)")
+    gripper_force: int = Field(100, ge=0, le=255, description="Robotiq force (0-255)")
+    gripper_timeout_s: float = Field(5.0, gt=0, le=60, description="the longest one gripper motion may take")
+    connect_timeout_s: float = Field(5.0, gt=0, le=120, description="gripper socket connect / reply timeout")
+
+
 class ResetSettings(Params):
     """auto: the backend sets the scene itself (sim); person: the host homes the arm and waits for a person's
-    ``reset-done`` (at most ``wait_s``).
+    ``reset-done`` (at most ``wait_s``), which may come as a message or, with ``prompt`` and a terminal, as Enter
+    pressed at the host; ``instructions``: what the person is told to set up (shown by the host and the client).
     """
 
     mode: Literal["auto", "person"] = "auto"
     wait_s: float = Field(900.0, gt=0, le=86_400)
+    prompt: bool = Field(True, description="person mode: also ask on the host's terminal (when it has one)")
+    instructions: str | None = Field(None, max_length=1000, description="what the person sets up between rollouts")
 
 
 class HostConfig(Params):
@@ -88,9 +299,36 @@ class HostConfig(Params):
 
     name: str = Field(pattern=ID_PATTERN)
     zenoh: ZenohSettings = Field(default_factory=lambda: ZenohSettings(listen=("tcp/127.0.0.1:7447",)))
-    backend: SimBackendConfig = Field(default_factory=SimBackendConfig)
+    backend: Annotated[SimBackendConfig | UrRtdeBackendConfig, Field(discriminator="kind")] = Field(
+        default_factory=SimBackendConfig
+    )
     limits: Limits
     reset: ResetSettings = Field(default_factory=ResetSettings)
+    access: AccessSettings | None = Field(None, description="who may command, who may only read")
+
+    @model_validator(mode="after")
+    def _real_arm(self) -> HostConfig:
+        b = self.backend
+        if isinstance(b, UrRtdeBackendConfig):
+            if self.reset.mode != "person":
+                raise ValueError('reset.mode: a real arm cannot set its scene: use "person"')
+            if b.home_speed_mps > self.limits.max_tcp_speed_mps or b.home_accel_mps2 > self.limits.max_tcp_accel_mps2:
+                raise ValueError("backend.home_speed_mps / home_accel_mps2: above the limits' maxima")
+            lo, hi = np.array(self.limits.workspace_lower_m), np.array(self.limits.workspace_upper_m)
+            if np.any(np.array(b.home_position_m) < lo) or np.any(np.array(b.home_position_m) > hi):
+                raise ValueError(f"backend.home_position_m {b.home_position_m} lies outside the limits' workspace")
+        return self
+
+    @model_validator(mode="after")
+    def _authenticated(self) -> HostConfig:
+        if self.access is not None and self.access.enabled:
+            z = self.zenoh
+            if not (z.tls is not None and z.tls.enable_mtls) and not (z.auth and z.auth.dictionary_file):
+                raise ValueError(
+                    "access: an access policy needs authenticated identities: [zenoh.tls] with enable_mtls "
+                    "(certificate common names) and/or [zenoh.auth] with a dictionary_file (user names)"
+                )
+        return self
 
 
 class ClientConfig(Params):
@@ -111,6 +349,23 @@ class ClientConfig(Params):
     accel_mps2: float | None = Field(None, gt=0)
 
 
+def _read_text(path: str, field: str) -> str:
+    try:
+        return Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"{field}: cannot read {path}: {exc.strerror or exc}", key=field.rsplit(".", 1)[-1]) from exc
+
+
+def check_files(settings: ZenohSettings) -> None:
+    """ConfigError naming the field when a credential file the session needs is missing."""
+    for field, path in settings.files().items():
+        if not Path(path).is_file():
+            raise ConfigError(
+                f"{field}: no such file {path} (test credentials: python -m viewil_robot.certs DIR)",
+                key=field.rsplit(".", 1)[-1],
+            )
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """The TOML file's table; ConfigError naming the file when it is missing or not TOML."""
     p = Path(path)
@@ -125,11 +380,17 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 def load_host_config(path: str | Path) -> HostConfig:
     """The host config in ``path``; ConfigError naming the file and the field."""
-    return parse_params(str(path), HostConfig, read_toml(path), source=str(path))
+    config = parse_params(str(path), HostConfig, read_toml(path), source=str(path))
+    return config.model_copy(update={"zenoh": config.zenoh.resolve(Path(path).resolve().parent)})
 
 
 def load_client_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> ClientConfig:
     """The client config in ``path`` (None: the defaults) with ``overrides`` (top-level keys) applied."""
     values = read_toml(path) if path is not None else {}
     values.update(overrides or {})
-    return parse_params(str(path) if path else "ClientConfig", ClientConfig, values, source=str(path) if path else None)
+    config = parse_params(
+        str(path) if path else "ClientConfig", ClientConfig, values, source=str(path) if path else None
+    )
+    if path is None:
+        return config
+    return config.model_copy(update={"zenoh": config.zenoh.resolve(Path(path).resolve().parent)})

@@ -19,6 +19,9 @@ __all__ = [
     "RobotHostUnreachableError",
     "RobotHostLostError",
     "RobotRequestTimeoutError",
+    "RequestDeniedError",
+    "RobotFaultError",
+    "RunLogError",
 ]
 
 
@@ -73,3 +76,19 @@ class RobotHostLostError(ViewilError, ConnectionError):
 
 class RobotRequestTimeoutError(ViewilError, TimeoutError):
     """A command got no answer within its timeout."""
+
+
+class RequestDeniedError(ViewilError, PermissionError):
+    """The host is up but this client's identity may not send the command (its access control hides the command
+    from it: an observer, or an identity the policy does not list); nothing moved.
+    """
+
+
+class RobotFaultError(MotionAbortedError):
+    """The arm is in (or went into) a protective or emergency stop (code "fault"); a person must clear it."""
+
+
+class RunLogError(ViewilError, ValueError):
+    """A run's rollout log cannot be used: it exists without ``resume``, is not one, or the resumed run asks for
+    other plans than the ones it holds (other settings or seed than the run it continues).
+    """

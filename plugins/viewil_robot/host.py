@@ -12,13 +12,19 @@ without one is refused, and when the token of the client whose plan is running g
 froze past the link lease) the motion is stopped and reported. A motion that runs past ``max_plan_duration_s`` on the
 clock is stopped too. The host's own token ``host`` lets clients notice at once when the host goes.
 
-Resets: ``auto`` (the backend sets the scene: sim) or ``person`` (the arm goes home, the host logs that it waits, and
-the reset is answered once a ``reset-done`` arrives).
+A ``stop`` is answered at once (not queued): it stops the running motion, whoever started it (an interrupted
+client sends one before it exits). With an ``[access]`` table the session carries Zenoh's ``access_control``
+(``viewil_robot.transport.access_control``): only operators reach the commands; observers read info and state.
+
+Resets: ``auto`` (the backend sets the scene: sim) or ``person``: the arm goes home, the host prints what to set up
+(the instructions of ``[reset]`` and the scene the client asked for) and the reset is answered once a ``reset-done``
+arrives or, with ``reset.prompt`` and a terminal, once Enter is pressed at the host.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import logging
 import queue
 import signal
@@ -26,7 +32,7 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import zenoh
@@ -39,7 +45,7 @@ from viewil_robot.backend import Backend, SimBackend, StopSignal
 from viewil_robot.config import HostConfig, load_host_config
 from viewil_robot.errors import LimitError, MotionAbortedError, WireError
 from viewil_robot.limits import PlanCheck, check_plan
-from viewil_robot.transport import KINDS, client_token, clients_glob, host_token, key, open_session
+from viewil_robot.transport import KINDS, access_control, client_token, clients_glob, host_token, key, open_session
 
 __all__ = ["RobotHost", "make_backend", "main"]
 
@@ -59,6 +65,10 @@ class Refusal(Exception):
 
 def make_backend(config: HostConfig, *, registry: Registry | None = None) -> Backend:
     """The backend ``config.backend`` names; ConfigError when the simulated robot is faster than the limits allow."""
+    if config.backend.kind == "ur-rtde":
+        from viewil_robot.ur_rtde_backend import UrRtdeBackend
+
+        return UrRtdeBackend(config.backend)
     backend = SimBackend(config.backend, registry=registry)
     top = config.limits.max_tcp_speed_mps
     if backend.speed_mps is not None and backend.speed_mps > top:
@@ -77,8 +87,23 @@ class RobotHost:
     liveliness token), ``close()`` (safe twice); a context manager. ``serve_forever()`` blocks until ``stop()``.
     """
 
-    def __init__(self, config: HostConfig, *, backend: Backend | None = None, registry: Registry | None = None) -> None:
+    def __init__(
+        self,
+        config: HostConfig,
+        *,
+        backend: Backend | None = None,
+        registry: Registry | None = None,
+        prompt_in: IO[str] | None = None,
+        prompt_out: IO[str] | None = None,
+    ) -> None:
+        """prompt_in / prompt_out: where a person-mode reset asks and hears Enter (default: the host's terminal,
+        when ``reset.prompt`` is on and stdin is one).
+        """
         self.config = config
+        if prompt_in is None and config.reset.mode == "person" and config.reset.prompt and _is_tty(sys.stdin):
+            prompt_in = sys.stdin
+        self._prompt_in = prompt_in
+        self._prompt_out: IO[str] = prompt_out if prompt_out is not None else sys.stdout
         self.backend = backend if backend is not None else make_backend(config, registry=registry)
         self._session: zenoh.Session | None = None
         self._declared: list[Any] = []
@@ -123,12 +148,17 @@ class RobotHost:
             camera=None if camera is None else wire.camera_to_wire(camera),
             limits=self.config.limits.model_dump(mode="python"),
             reset_mode=self.config.reset.mode,
+            reset_instructions=self.config.reset.instructions,
         )
         self._worker = threading.Thread(target=self._work, name=f"robot-host-{name}", daemon=True)
         self._worker.start()
         threading.Thread(target=self._watchdog_loop, name=f"robot-host-{name}-watchdog", daemon=True).start()
-        session = open_session(self.config.zenoh)
+        access = self.config.access
+        acl = None if access is None else access_control(name, access, self.config.zenoh)
+        session = open_session(self.config.zenoh, acl=acl)
         self._session = session
+        if self._prompt_in is not None:
+            threading.Thread(target=self._prompt_loop, name=f"robot-host-{name}-prompt", daemon=True).start()
         self._declared.append(
             session.liveliness().declare_subscriber(clients_glob(name), self._on_client, history=True)
         )
@@ -241,6 +271,8 @@ class RobotHost:
             query.reply(query.key_expr, self._state_bytes())
         elif kind == "reset-done":
             self._on_reset_done(query, req)
+        elif isinstance(req, wire.StopRequest):
+            query.reply(query.key_expr, wire.pack("done", what="stop", stopped=self.stop_motion(req.client_id)))
         elif not self._busy.acquire(blocking=False):
             with self._lock:
                 running, client = self._command, self._client
@@ -253,6 +285,41 @@ class RobotHost:
             self._jobs.put((kind, (req, check), query, t0))
             return True
         return False
+
+    def stop_motion(self, who: str) -> bool:
+        """Stop the running command (a motion, a reset waiting for a person) at once; False when none runs."""
+        with self._lock:
+            stop, command, client = self._stop, self._command, self._client
+        if stop is None or not stop.set("aborted", f"client {who} asked to stop the {command} (for client {client})"):
+            return False
+        log.warning("%s asked to stop the %s: stopping", who, command)
+        self.backend.stop()
+        return True
+
+    def _prompt_loop(self) -> None:
+        """Read lines from the terminal for the host's life: Enter while a person-mode reset waits confirms it."""
+        assert self._prompt_in is not None
+        while not self._closed.is_set():
+            try:
+                line = self._prompt_in.readline()
+            except (OSError, ValueError):  # the terminal closed
+                return
+            if line == "":
+                return
+            with self._lock:
+                waiting = self._waiting_for_reset
+            if waiting:
+                log.info("reset done (at the host's terminal)")
+                self._reset_done.set()
+            else:
+                self._say("robot-host: no reset is waiting; Enter confirms a reset when the host asks for one")
+
+    def _say(self, text: str) -> None:
+        try:
+            self._prompt_out.write(text + "\n")
+            self._prompt_out.flush()
+        except (OSError, ValueError):
+            pass
 
     def _on_reset_done(self, query: zenoh.Query, req: Any) -> None:
         with self._lock:
@@ -376,9 +443,7 @@ class RobotHost:
             self._reset_done.clear()
             with self._lock:
                 self._waiting_for_reset = True
-            log.info(
-                "waiting for a person to reset the scene (send reset-done to %s)", key(self.config.name, "reset-done")
-            )
+            self._say(self._reset_prompt(req))
             deadline = time.monotonic() + self.config.reset.wait_s
             while not self._reset_done.wait(0.05):
                 if stop.is_set():
@@ -418,6 +483,30 @@ class RobotHost:
             self._ee_m = np.asarray(result.ee_positions_m[-1], dtype=np.float64).copy()
             self._gripper_closed = bool(plan.gripper[-1] >= 0.5)
         return wire.pack("execute", result=wire.rollout_to_wire(result), wall_s=time.perf_counter() - t0)
+
+    def _reset_prompt(self, req: wire.ResetRequest) -> str:
+        """What the person at the arm is asked to do for this reset."""
+        lines = [f"robot-host: reset {self.config.name} for client {req.client_id}: the arm is home."]
+        if self.config.reset.instructions:
+            lines.append(f"  {self.config.reset.instructions}")
+        if req.scene is not None:
+            x, y, z = (float(v) for v in req.scene.object_position_m)
+            lines.append(
+                f"  place the object at x {x:.3f} y {y:.3f} z {z:.3f} m (base frame), yaw "
+                f"{np.degrees(req.scene.object_yaw_rad):.0f} deg"
+            )
+        how = f"send reset-done to {key(self.config.name, 'reset-done')}"
+        if self._prompt_in is not None:
+            how = f"press Enter here, or {how}"
+        lines.append(f"  then {how} (waiting up to {self.config.reset.wait_s:.0f} s)")
+        return "\n".join(lines)
+
+
+def _is_tty(stream: IO[str] | None) -> bool:
+    try:
+        return stream is not None and stream.isatty()
+    except (ValueError, io.UnsupportedOperation):
+        return False
 
 
 def _finish(query: zenoh.Query) -> None:

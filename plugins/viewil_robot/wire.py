@@ -8,8 +8,9 @@ number, ``"1"`` not an int; unknown keys are refused; float fields of commands m
 ``WireError`` naming the field (``plan.positions_m``, ``plan.index[3]``, ``v``, "(message)" for bytes that are not a
 message); the host answers it with an ``ErrorReply`` carrying that field.
 
-Requests: ``info``, ``state``, ``execute``, ``home``, ``reset``, ``reset-done``; replies: the request's kind
-(``InfoReply``, ``StateReply``, ``ExecuteReply``, ``DoneReply`` for home / reset / reset-done) or ``ErrorReply``.
+Requests: ``info``, ``state``, ``execute``, ``home``, ``reset``, ``reset-done``, ``stop``; replies: the request's
+kind (``InfoReply``, ``StateReply``, ``ExecuteReply``, ``DoneReply`` for home / reset / reset-done / stop) or
+``ErrorReply``.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ __all__ = [
     "HomeRequest",
     "ResetRequest",
     "ResetDoneRequest",
+    "StopRequest",
     "InfoReply",
     "StateReply",
     "ExecuteReply",
@@ -77,8 +79,9 @@ MAX_FRAME_BYTES = 1 << 30
 MAX_TEXT_CHARS = 2000
 #: ErrorReply.code values: invalid (the message), limit (the host's limits), busy (another command runs),
 #: aborted (a motion stopped before its end), timeout (a motion ran past its time), state (not now, e.g. a
-#: reset-done with no reset pending), internal (the backend failed)
-ERROR_CODES = ("invalid", "limit", "busy", "aborted", "timeout", "state", "internal")
+#: reset-done with no reset pending), fault (the arm is in a protective or emergency stop), internal (the backend
+#: failed)
+ERROR_CODES = ("invalid", "limit", "busy", "aborted", "timeout", "state", "fault", "internal")
 _INT64 = 2**63
 
 
@@ -379,6 +382,16 @@ class ResetDoneRequest(Msg):
     who: Id
 
 
+class StopRequest(Msg):
+    """Stop the running motion now (a client that is interrupted sends it before it exits); answered at once,
+    ``DoneReply`` whether or not anything was moving.
+    """
+
+    KIND: ClassVar[str] = "stop"
+    kind: Literal["stop"]
+    client_id: Id
+
+
 # replies ---
 class InfoReply(Msg):
     KIND: ClassVar[str] = "info"
@@ -391,6 +404,8 @@ class InfoReply(Msg):
     camera: CameraMsg | None
     limits: dict[str, Any]
     reset_mode: Literal["auto", "person"]
+    #: what a person must set up before sending reset-done (None: the host resets itself)
+    reset_instructions: Text | None = None
 
     @model_validator(mode="after")
     def _limits(self) -> InfoReply:
@@ -429,11 +444,12 @@ class ExecuteReply(Msg):
 
 
 class DoneReply(Msg):
-    """A home, reset or reset-done finished; ``what`` names it."""
+    """A home, reset, reset-done or stop finished; ``what`` names it; ``stopped``: a stop found a motion to stop."""
 
     KIND: ClassVar[str] = "done"
     kind: Literal["done"]
-    what: Literal["home", "reset", "reset-done"]
+    what: Literal["home", "reset", "reset-done", "stop"]
+    stopped: bool | None = None
 
 
 class ErrorReply(Msg):
@@ -441,13 +457,14 @@ class ErrorReply(Msg):
 
     KIND: ClassVar[str] = "error"
     kind: Literal["error"]
-    code: Literal["invalid", "limit", "busy", "aborted", "timeout", "state", "internal"]
+    code: Literal["invalid", "limit", "busy", "aborted", "timeout", "state", "fault", "internal"]
     field: Text | None
     message: Text
 
 
 REQUESTS: dict[str, type[Msg]] = {
-    m.KIND: m for m in (InfoRequest, StateRequest, ExecuteRequest, HomeRequest, ResetRequest, ResetDoneRequest)
+    m.KIND: m
+    for m in (InfoRequest, StateRequest, ExecuteRequest, HomeRequest, ResetRequest, ResetDoneRequest, StopRequest)
 }
 #: the reply kind expected for each request kind
 REPLIES: dict[str, type[Msg]] = {
@@ -457,6 +474,7 @@ REPLIES: dict[str, type[Msg]] = {
     "home": DoneReply,
     "reset": DoneReply,
     "reset-done": DoneReply,
+    "stop": DoneReply,
 }
 
 

@@ -91,4 +91,4 @@ def test_the_core_dependencies_are_what_the_core_needs_and_the_extras_bring_the_
     assert any(d.startswith("ray[default]") for d in extras["ray"])
     assert {"viewil[sim,explore,residual,ray,host,vision]"} <= set(extras["all"])
     setup = (ROOT / "scripts" / "setup.sh").read_text()
-    assert setup.index("torch==2.13.0") < setup.index("-e '.[all,dev]'")
+    assert setup.index("torch==2.13.0") < setup.index("-e '.[all,dev,realsense]'")

@@ -385,11 +385,12 @@ def test_contact_onset_and_release_follow_the_objects_pixel_motion():
     pixels[:, 0] += pos[:, 0] * 400  # 4 px per cm in the image
     # the grip rule alone holds through the closing and the opening (the hand and object both still)
     assert contact_from_gaps(t, gap, pos, wrist, cfg) == [(10, 46)]
-    # with the pixel track: from the first frame it moved (21) to the last before it stood still (35 is at rest)
-    assert contact_from_gaps(t, gap, pos, wrist, cfg, pixels_px=pixels) == [(21, 34)]
+    # with the pixel track: from the last frame it stood still (20: the grasp is complete by then) to the last
+    # before it stood still again (35 is at rest)
+    assert contact_from_gaps(t, gap, pos, wrist, cfg, pixels_px=pixels) == [(20, 34)]
     # a hand still holding the object when the video ends keeps it to the end
     held = wrist.copy()
     held[45:, 2] = held[44, 2]
     near = gap.copy()
     near[50:] = 0.03
-    assert contact_from_gaps(t, near, pos, held, cfg, pixels_px=pixels) == [(21, n - 1)]
+    assert contact_from_gaps(t, near, pos, held, cfg, pixels_px=pixels) == [(20, n - 1)]
