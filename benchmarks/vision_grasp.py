@@ -7,7 +7,7 @@ views). Reports per task and arm: success, mean rollouts, how often the vision g
 simulator's holding (camera arm, every rollout), occluded views, and the median rollout wall time of each arm
 with their ratio (issue 12's targets: agreement >= 98%, camera rollout <= 2x a state rollout).
 
-    .venv/bin/python benchmarks/vision_grasp.py --recordings /tmp/vp50 --n 10 [--explorer viewil] [--json]
+    .venv/bin/python benchmarks/vision_grasp.py --recordings /tmp/vp50 --n 10 [--explorer viewil] [--robot-params JSON]
 """
 
 from __future__ import annotations
@@ -75,6 +75,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=10, help="recordings per task (default 10)")
     parser.add_argument("--tasks", default="pick,push,move")
     parser.add_argument("--explorer", default="viewil")
+    parser.add_argument(
+        "--robot-params",
+        type=json.loads,
+        default={},
+        metavar="JSON",
+        help='the robot\'s parameters, e.g. \'{"image_width_px": 160, "image_height_px": 120}\'',
+    )
     parser.add_argument("--json", action="store_true", help="end with one JSON line")
     args = parser.parse_args(argv)
     if not args.recordings.is_dir():
@@ -83,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     if not folders:
         parser.error(f"--recordings: no recording folders (with a scene.json) in {args.recordings}")
     registry = Registry()
-    robot = registry.create("robots", "pybullet-panda")
+    robot = registry.create("robots", "pybullet-panda", **args.robot_params)
     demos = DemoCache()
     results: list[tuple[str, str, TrialResult]] = []
     t0 = time.perf_counter()
@@ -91,7 +98,14 @@ def main(argv: list[str] | None = None) -> int:
         for folder in folders:
             task = recording_task(folder)
             for arm, fields in ARMS.items():
-                config = LearnConfig(task=task, explorer=args.explorer, video=str(folder), **VIDEO, **fields)
+                config = LearnConfig(
+                    task=task,
+                    explorer=args.explorer,
+                    video=str(folder),
+                    robot_params=args.robot_params,
+                    **VIDEO,
+                    **fields,
+                )
                 results.append((task, arm, run_trial(config, 0, registry=registry, robot=robot, demos=demos)))
             sys.stderr.write(f"{folder.name}: {' '.join(str(r.rollouts) for _, _, r in results[-2:])}\n")
     finally:
