@@ -222,7 +222,7 @@ class CameraObserver:
         seen = np.all(np.isfinite(points), axis=1)
         occluded = ~seen & viewed
         lost = not seen.any()
-        if lost:
+        if lost:  # never seen: placeholders only (a lost object's rewards are the bound; nothing is held)
             points = np.tile(np.asarray(rollout.ee_positions_m[0], dtype=np.float64), (m, 1))
             pixels = self.camera.project(points)
         else:

@@ -20,6 +20,7 @@ from view_core.model import RewardUnit
 __all__ = [
     "LearnConfig",
     "LATER_FIELDS",
+    "VIDEO_PRIOR_FIELDS",
     "MAX_BUDGET",
     "MAX_CLUTTER",
     "MAX_NOISE_STD_M",
@@ -39,8 +40,8 @@ MAX_PATH_CHARS = 4096
 MAX_CLUTTER = 12
 
 
-#: LearnConfig fields added after campaigns were first stored: left out of ``digest`` at their defaults
-LATER_FIELDS = (
+#: the LearnConfig fields a video prior's demonstration depends on (besides task, robot and seed)
+VIDEO_PRIOR_FIELDS = (
     "prior",
     "video",
     "clutter",
@@ -48,10 +49,10 @@ LATER_FIELDS = (
     "hand_detector_params",
     "object_detector",
     "object_detector_params",
-    "observer",
-    "observer_params",
     "extraction_params",
 )
+#: LearnConfig fields added after campaigns were first stored: left out of ``digest`` at their defaults
+LATER_FIELDS = (*VIDEO_PRIOR_FIELDS, "observer", "observer_params")
 
 
 class LearnConfig(BaseModel):

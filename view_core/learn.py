@@ -29,7 +29,7 @@ from typing import Any, get_args
 import numpy as np
 
 from view_core.camera_observer import CameraObserver, CameraObserverConfig
-from view_core.config import LearnConfig
+from view_core.config import VIDEO_PRIOR_FIELDS, LearnConfig
 from view_core.demo_record import HumanDemo
 from view_core.errors import ConfigError, PluginContractError, ShapeError
 from view_core.interfaces import (
@@ -298,19 +298,7 @@ def _video_demonstration(
     own recording of (task, clutter, seed), made once per robot configuration in the cache's ``RecordingCache``.
     """
     robot_key = json.dumps([config.robot, config.robot_params], sort_keys=True, default=str)
-    fields_used = {
-        k: getattr(config, k)
-        for k in (
-            "prior",
-            "video",
-            "clutter",
-            "hand_detector",
-            "hand_detector_params",
-            "object_detector",
-            "object_detector_params",
-            "extraction_params",
-        )
-    }
+    fields_used = {k: getattr(config, k) for k in VIDEO_PRIOR_FIELDS}
     key = json.dumps([config.task, robot_key, fields_used, None if config.video else seed], sort_keys=True, default=str)
     hit = demos.get(world, key) if demos is not None else None
     if hit is not None:
@@ -457,7 +445,7 @@ def run_trial(
                     rewards=fb_full.rewards[rows],
                     object_error_m=fb_full.object_error_m[rows],
                     holding=fb_full.holding[rows],
-                    object_lost=rollout.object_lost,
+                    object_lost=seen.object_lost,  # what the camera says (the simulator decides it for "state")
                     rollout=seen,
                 )
                 explorer.tell(fb)

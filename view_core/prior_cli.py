@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from fractions import Fraction
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -22,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from view_core.cli_args import plugin_params
-from view_core.errors import ConfigError
 from view_core.prior_extract import PriorExtraction, anchor_boxes
+from view_core.video_file import frame_rate, write_video
 
 __all__ = ["add_parser", "write_overlay"]
 
@@ -35,27 +34,12 @@ WAYPOINT_RGB = (255, 255, 255)
 CONTACT_RGB = (255, 200, 0)
 
 
-def _av() -> ModuleType:
-    try:
-        import av
-    except ImportError as exc:
-        raise ImportError("PyAV is needed to write --overlay videos: pip install 'viewil[vision]'") from exc
-    return av
-
-
 def _cv2() -> ModuleType:
     try:
         import cv2
     except ImportError as exc:  # pragma: no cover - opencv comes with the vision and all extras
         raise ImportError("opencv is needed to draw --overlay videos: pip install 'viewil[vision]'") from exc
     return cv2
-
-
-def _fps(times_s: np.ndarray) -> Fraction:
-    if times_s.shape[0] < 2:
-        return Fraction(30)
-    dt = float(np.median(np.diff(times_s)))
-    return Fraction(max(1, round(1.0 / dt * 1000)), 1000).limit_denominator(1001)
 
 
 def _ipt(p: np.ndarray) -> tuple[int, int]:
@@ -106,32 +90,14 @@ def write_overlay(res: PriorExtraction, out: str | Path) -> int:
     """
     from view_core.recording import open_recording
 
-    av = _av()
     cv2 = _cv2()
-    out = Path(out)
     rec = open_recording(res.recording)
     cam = rec.camera
-    w, h = cam.width_px + cam.width_px % 2, cam.height_px + cam.height_px % 2  # yuv420p needs even sizes
     wp_px = cam.project(res.waypoints.hand.positions_m)
-    codec = "libx264" if "libx264" in av.codecs_available else "mpeg4"
-    try:
-        container = av.open(str(out), mode="w")
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"--overlay {out}: cannot write a video there: {exc}", key="overlay") from exc
-    n = 0
-    with container:
-        stream: Any = container.add_stream(codec, rate=_fps(rec.times_s))
-        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
-        for frame in rec:
-            img = _draw(cv2, frame.rgb, res, frame.index, wp_px)
-            if img.shape[:2] != (h, w):
-                img = np.pad(img, ((0, h - img.shape[0]), (0, w - img.shape[1]), (0, 0)), mode="edge")
-            for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                container.mux(packet)
-            n += 1
-        for packet in stream.encode():
-            container.mux(packet)
-    return n
+    frames = (_draw(cv2, frame.rgb, res, frame.index, wp_px) for frame in rec)
+    return write_video(
+        out, frames, width_px=cam.width_px, height_px=cam.height_px, rate=frame_rate(rec.times_s), option="--overlay"
+    )
 
 
 def _fmt(v: np.ndarray) -> str:

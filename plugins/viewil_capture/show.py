@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -22,6 +21,7 @@ from view_core.errors import ConfigError
 from view_core.interfaces import HandDetection, ObjectDetection, detect_in_frame
 from view_core.recording import Recording, open_recording
 from view_core.registry import Registry
+from view_core.video_file import frame_rate, write_video
 
 __all__ = ["FrameDetections", "frame_detections", "draw_detections", "write_show_video", "write_show_pngs"]
 
@@ -37,14 +37,6 @@ def _cv2() -> ModuleType:
     except ImportError as exc:  # pragma: no cover - opencv comes with the vision extra
         raise ImportError("opencv is needed to draw detections: pip install 'viewil[vision]'") from exc
     return cv2
-
-
-def _av() -> ModuleType:
-    try:
-        import av
-    except ImportError as exc:  # pragma: no cover - PyAV comes with the vision extra
-        raise ImportError("PyAV is needed to write videos: pip install 'viewil[vision]'") from exc
-    return av
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -139,13 +131,6 @@ def draw_detections(rgb: np.ndarray, det: FrameDetections) -> np.ndarray:
     return img
 
 
-def _fps(times_s: np.ndarray) -> Fraction:
-    if times_s.shape[0] < 2:
-        return Fraction(30)
-    dt = float(np.median(np.diff(times_s)))
-    return Fraction(max(1, round(1000.0 / dt)), 1000).limit_denominator(1001)
-
-
 def write_show_video(
     path: str | Path,
     out: str | Path,
@@ -161,30 +146,18 @@ def write_show_video(
     out = Path(out)
     if out.suffix.lower() not in VIDEO_SUFFIXES:
         raise ConfigError(f"--out {out}: a video ends in {', '.join(VIDEO_SUFFIXES)} (or use .png)", key="out")
-    av = _av()
     rec = open_recording(path)
-    w, h = rec.camera.width_px + rec.camera.width_px % 2, rec.camera.height_px + rec.camera.height_px % 2
-    codec = "libx264" if "libx264" in av.codecs_available else "mpeg4"
-    try:
-        container = av.open(str(out), mode="w")
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"--out {out}: cannot write a video there: {exc}", key="out") from exc
-    n = 0
-    with container:
-        stream: Any = container.add_stream(codec, rate=_fps(rec.times_s))
-        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
+
+    def drawn() -> Iterator[np.ndarray]:
         for rgb, det in _detected(rec, hand, objects, frames):
             if on_frame is not None:
                 on_frame(det)
-            img = draw_detections(rgb, det)
-            if img.shape[:2] != (h, w):  # yuv420p needs even sizes
-                img = np.pad(img, ((0, h - img.shape[0]), (0, w - img.shape[1]), (0, 0)), mode="edge")
-            for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                container.mux(packet)
-            n += 1
-        for packet in stream.encode():
-            container.mux(packet)
-    return n
+            yield draw_detections(rgb, det)
+
+    cam = rec.camera
+    return write_video(
+        out, drawn(), width_px=cam.width_px, height_px=cam.height_px, rate=frame_rate(rec.times_s), option="--out"
+    )
 
 
 def write_show_pngs(

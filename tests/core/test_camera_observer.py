@@ -3,17 +3,22 @@ signal), and the learn loop with ``observer = "camera"`` in the fake world."""
 
 from __future__ import annotations
 
+import importlib.metadata as md
+from dataclasses import replace
+from typing import ClassVar
+
 import numpy as np
 import pytest
 from fake_world import FakeWorld
-from plugin_fakes import registry_with
+from plugin_fakes import EP, registry_with
 
 from view_core.camera_observer import CameraObserver, CameraObserverConfig, object_point
 from view_core.config import LearnConfig
 from view_core.errors import ConfigError, PluginNotFoundError, ShapeError
-from view_core.interfaces import ObjectDetection, ObjectDetector
+from view_core.interfaces import Explorer, ObjectDetection, ObjectDetector
 from view_core.learn import run_trial
 from view_core.model import Plan
+from view_core.registry import Registry
 from view_core.testing.fake_world import CUP_RADIUS_M, TABLE_Z
 
 
@@ -168,3 +173,48 @@ def test_only_rows_that_may_touch_the_object_are_viewed_the_rest_reuse_the_start
             ),
             plan.gripper,
         )
+
+
+class Listening(Explorer):
+    """Replays the prior and keeps every feedback it is told."""
+
+    told: ClassVar[list] = []
+
+    def _ask(self) -> Plan:
+        h = self.problem.subtask.prior.hand
+        return Plan(positions_m=h.positions_m, gripper=h.gripper, index=np.arange(len(h)))
+
+    def _tell(self, feedback) -> None:
+        Listening.told.append(feedback)
+
+    @property
+    def done(self) -> bool:
+        return False
+
+    @property
+    def phase(self) -> str:
+        return "grasp"
+
+    @property
+    def solution(self) -> Plan | None:
+        return None
+
+
+class Flinging(FakeWorld):
+    """The simulator says the object left the workspace; the camera still sees it on the table."""
+
+    def execute(self, plan, *, render=False, waypoint_frames=False):
+        return replace(super().execute(plan, render=render, waypoint_frames=waypoint_frames), object_lost=True)
+
+
+def test_with_the_camera_the_explorer_is_told_what_the_camera_saw_not_the_simulators_verdict():
+    extra = {"viewil.object_detectors": [EP("red", Red)], "viewil.explorers": [EP("listening", Listening)]}
+    reg = Registry(entry_points=lambda group: list(md.entry_points(group=group)) + extra.get(group, []))
+    Listening.told = []
+    config = LearnConfig(task="pick", explorer="listening", budget=2, **CAMERA)
+    res = run_trial(config, 0, robot=Flinging(), registry=reg)
+    assert res.object_lost_rollouts == 2  # the evaluation counts the simulator's verdict
+    assert len(Listening.told) == 2 and not any(fb.object_lost for fb in Listening.told)
+    Listening.told = []
+    run_trial(config.model_copy(update={"observer": "state"}), 0, robot=Flinging(), registry=reg)
+    assert all(fb.object_lost for fb in Listening.told)  # the state observer passes the simulator's on
