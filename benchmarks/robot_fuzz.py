@@ -1,10 +1,13 @@
-"""10,000 hostile requests against a sim robot host over zenoh on loopback (``viewil_robot.fuzz``).
+"""10,000 hostile requests against a sim robot host over zenoh on loopback (``viewil_robot.fuzz.fuzz_host``).
 
-    .venv/bin/python benchmarks/robot_fuzz.py [--n 10000] [--seed 0]
+    .venv/bin/python benchmarks/robot_fuzz.py [--n 10000] [--seed 0] [--moving-every 500]
 
-Prints one JSON line: requests sent, answered with the expected error code, answered otherwise (each listed by family),
-plans that reached the backend (must be 0: none of the requests is a plan inside the limits) and whether the host still
-answers a state request afterwards.
+The host paces its sim backend to real time, so that every ``--moving-every`` requests the fuzzer's legitimate motion
+moves while it sends a second execute, a home and a reset (busy), hostile stops (invalid; the motion goes on), more
+hostile requests, then a valid stop that must stop it. Prints one JSON line: requests sent, answered as expected,
+answered otherwise (by family, with examples), legitimate motions and how many a stop stopped, plans that reached the
+backend (must equal the motions: none of the hostile requests is a plan inside the limits) and whether the host
+still answers a state request afterwards.
 """
 
 from __future__ import annotations
@@ -12,14 +15,22 @@ from __future__ import annotations
 import argparse
 import json
 import socket
-import time
-from collections import Counter
 
-from viewil_robot import RobotHost, SimBackend, load_host_config, wire
+import numpy as np
+from viewil_robot import RobotHost, SimBackend, load_host_config
 from viewil_robot.config import ZenohSettings
-from viewil_robot.fuzz import hostile_requests
+from viewil_robot.fuzz import fuzz_host
 from viewil_robot.limits import Zone
-from viewil_robot.transport import key, open_session
+from viewil_robot.transport import open_session
+
+from view_core.model import Plan
+
+#: ~7 s of paced motion: four crossings of the workspace, clear of the post
+MOTION = Plan(
+    positions_m=np.array([[0.35, 0.28, 0.35], [0.62, -0.28, 0.35], [0.35, 0.28, 0.35], [0.62, -0.28, 0.35]]),
+    gripper=np.zeros(4),
+    index=np.arange(4),
+)
 
 
 class CountingSim(SimBackend):
@@ -36,6 +47,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--moving-every", type=int, default=500, help="a motion episode every this many requests")
     args = parser.parse_args()
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -46,39 +58,29 @@ def main() -> None:
         update={
             "zenoh": cfg.zenoh.model_copy(update={"listen": (f"tcp/127.0.0.1:{port}",)}),
             "limits": cfg.limits.model_copy(update={"forbidden_zones": (*cfg.limits.forbidden_zones, post)}),
+            "backend": cfg.backend.model_copy(update={"pace_real_time": True}),
         }
     )
     backend = CountingSim(cfg.backend)
-    wrong: Counter[str] = Counter()
-    families: Counter[str] = Counter()
-    t0 = time.perf_counter()
-    with RobotHost(cfg, backend=backend):
+    with RobotHost(cfg, backend=backend) as host:
         session = open_session(ZenohSettings(connect=(f"tcp/127.0.0.1:{port}",)))
-        for h in hostile_requests(cfg.limits, seed=args.seed, n=args.n):
-            families[h.family] += 1
-            replies = list(session.get(key("sim", h.kind), payload=h.payload, timeout=10.0))
-            r = replies[0] if len(replies) == 1 else None
-            data = None if r is None or r.err is None else r.err.payload.to_bytes()
-            msg = None if data is None else wire.decode_reply(data, h.kind)
-            if not (isinstance(msg, wire.ErrorReply) and msg.code == h.expect):
-                wrong[h.family] += 1
-        state = list(session.get(key("sim", "state"), payload=wire.pack("state"), timeout=10.0))
-        alive = len(state) == 1 and state[0].ok is not None
-        session.close()
-    print(
-        json.dumps(
-            {
-                "sent": args.n,
-                "expected_errors": args.n - sum(wrong.values()),
-                "unexpected": dict(wrong),
-                "plans_reaching_backend": backend.plans,
-                "host_still_answers": alive,
-                "families": len(families),
-                "wall_s": round(time.perf_counter() - t0, 2),
-            },
-            sort_keys=True,
-        )
-    )
+        try:
+            report = fuzz_host(
+                session,
+                cfg.name,
+                cfg.limits,
+                seed=args.seed,
+                n=args.n,
+                motion_plan=MOTION,
+                home_m=host.backend.home_position_m,
+                moving_every=args.moving_every,
+            )
+        finally:
+            session.close()
+    out = report.as_dict()
+    out["plans_reaching_backend"] = backend.plans
+    out["only_legitimate_plans_moved"] = backend.plans == report.motions
+    print(json.dumps(out, sort_keys=True))
 
 
 if __name__ == "__main__":

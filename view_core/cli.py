@@ -8,12 +8,13 @@ import json
 import os
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 from pydantic import ValidationError
 
 from view_core.cli_args import int_arg, plugin_params, real_arg
 from view_core.errors import ViewilError
+from view_core.model import RewardUnit
 
 __all__ = ["main", "build_parser"]
 
@@ -76,14 +77,19 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     if task is None:
         args.parser.error("the following arguments are required: --task (or --video DIR, whose scene.json names it)")
     from_video = bool(video)
+    reward: str | None = "px" if args.reward == "pixels" else args.reward
+    observer: str | None = args.observer
+    if from_video:  # from a recording alone: the pixel reward is the robot camera's
+        observer = observer or ("camera" if reward == "px" else "state")
+        reward = reward or ("px" if observer == "camera" else "m")
     config = LearnConfig(
         task=task,
         robot=args.robot,
         robot_params=_robot_params(args),
-        observer=args.observer,
+        observer="camera" if observer == "camera" else "state",
         compressor=args.compressor,
         explorer=args.explorer,
-        reward_unit=args.reward or ("m" if from_video and args.observer == "state" else "px"),
+        reward_unit=cast(RewardUnit, reward or "px"),
         noise_model=args.noise_model or ("none" if from_video else "gaussian"),
         noise_std_m=args.noise if args.noise is not None else (0.0 if from_video else 0.15),
         object_noise_std_m=0.0 if from_video else 0.01,
@@ -195,10 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     learn.add_argument(
         "--reward",
-        choices=["px", "m"],
+        choices=["px", "pixels", "m"],
         default=None,
-        help="reward in camera pixels (default) or metres, the 3-D object distance of the paper's simulations "
-        "(default with a video prior)",
+        help="reward in camera pixels (px or pixels; the default) or metres, the 3-D object distance of the paper's "
+        "simulations (the default with --video, unless --observer camera); with --video, pixels means the robot "
+        "camera's (--observer camera)",
     )
     learn.add_argument("--robot", default="pybullet-panda", help="robot plugin (pybullet-panda; ur10-zenoh)")
     learn.add_argument(
@@ -219,9 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument(
         "--observer",
         choices=["state", "camera"],
-        default="state",
-        help="state: the simulator's object state (default); camera: the robot's own RGB-D views at the waypoints "
-        "through --object-detector (pixel reward, depth, a vision grasp check)",
+        default=None,
+        help="state: the simulator's object state (the default, except with --video --reward pixels); camera: the "
+        "robot's own RGB-D views at the waypoints through --object-detector (pixel reward, depth, a vision grasp "
+        "check)",
     )
     learn.add_argument("--residual", default=None, help="residual plugin name (needs --residual-path)")
     learn.add_argument("--residual-path", default=None)

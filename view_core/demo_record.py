@@ -7,7 +7,7 @@ folder. The core names no plugin: ``record`` creates the robot through the Regis
 this interface.
 
 ``add_parser(sub)`` adds ``demo record --task {pick,push,move,sequence} [--clutter N] [--seed S] [--fps 20]
-[--width 640 --height 480] [--robot pybullet-panda] [--renderer auto] --out DIR`` to the main parser.
+[--width 640 --height 480] [--robot pybullet-panda] [--renderer auto] [--workers N] --out DIR`` to the main parser.
 """
 
 from __future__ import annotations
@@ -39,7 +39,9 @@ MAX_IMAGE_PX = 4096
 class HumanDemo:
     """What to record: ``task`` (pick, push, move, or sequence: move A then move B) with ``clutter`` distractor
     objects; ``seed``: the same seed gives the same scene, motion and truth; ``fps``: frames per second;
-    ``width_px``, ``height_px``: image size; ``renderer``: "auto" (the fastest that loads), or a plugin's own names.
+    ``width_px``, ``height_px``: image size; ``renderer``: "auto" (the fastest that loads), or a plugin's own names;
+    ``workers``: processes that draw the frames (None: the recorder decides, e.g. one per core; 1: no helper
+    process). The recording does not depend on it (a cache must not key on it).
     """
 
     task: HumanTask
@@ -49,6 +51,7 @@ class HumanDemo:
     width_px: int = 640
     height_px: int = 480
     renderer: str = "auto"
+    workers: int | None = None
 
 
 class HumanDemoRecorder(ABC):
@@ -101,6 +104,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         width_px=args.width,
         height_px=args.height,
         renderer=args.renderer,
+        workers=args.workers,
     )
     out = record(demo, args.out, robot=args.robot)
     from view_core.recording import open_recording
@@ -132,6 +136,12 @@ def add_parser(sub: Any) -> None:
     rec.add_argument("--robot", default="pybullet-panda", help="a robot plugin implementing HumanDemoRecorder")
     rec.add_argument(
         "--renderer", default="auto", help="auto (EGL where it loads, else tiny with a warning), egl or tiny"
+    )
+    rec.add_argument(
+        "--workers",
+        type=int_arg(1, 256),
+        default=None,
+        help="processes that draw the frames (default: one per available core where the recording is long enough)",
     )
     rec.add_argument("--out", required=True, help="the new folder to write the recording into")
     rec.set_defaults(func=_cmd_record)

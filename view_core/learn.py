@@ -307,7 +307,9 @@ def _video_demonstration(
         folder = Path(config.video)
     else:
         cache = demos.recordings if demos is not None else RecordingCache()
-        folder = cache.get(world, robot_key, HumanDemo(task=config.task, clutter=config.clutter, seed=seed))
+        # one drawing process: trials already run one per core (the recording is the same either way)
+        human = HumanDemo(task=config.task, clutter=config.clutter, seed=seed, workers=1)
+        folder = cache.get(world, robot_key, human)
     extraction: dict[str, Any] = {
         "hand_detector": config.hand_detector,
         "hand_params": config.hand_detector_params,

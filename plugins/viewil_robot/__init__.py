@@ -5,12 +5,16 @@
   anything moves; one command at a time; stops the arm when the commanding client vanishes or a plan runs past its
   time; ``stop`` stops a motion at once. Backends behind the ``Backend`` interface: ``SimBackend`` (any Robot plugin
   through the registry, ``pybullet-panda`` by default) and ``UrRtdeBackend`` (``ur_rtde_backend``: a UR arm and a
-  Robotiq gripper; ur_rtde imported on connect, ``pip install 'viewil[ur]'``).
+  Robotiq gripper and a RealSense camera; ur_rtde imported on connect, ``pip install 'viewil[ur]'``).
 - Authentication and access (``config``, ``transport.access_control``): Zenoh user/password and mutual TLS on both
   sides; the host's ``[access]`` lets operators command and observers only read. ``python -m viewil_robot.certs DIR``
   writes a test CA, host and client certificates and passwords.
 - Resumable runs (``runlog``): ``ZenohRobot(run_dir=..., resume=...)`` stores each executed rollout and, resumed,
-  hands the stored ones back without moving the arm. Ctrl-C during a command sends ``stop`` before it propagates.
+  hands the stored ones back without moving the arm; an OS lock on the run directory refuses a second concurrent
+  learner (``RunLockedError``). Ctrl-C during a command sends ``stop`` before it propagates.
+- The camera (``realsense_camera``): an ``ur-rtde`` host's RealSense (``[camera]``; pyrealsense2 imported on open,
+  ``pip install 'viewil[realsense]'``), or a recording played back in its place: aligned, hole-filled RGB-D views at
+  the waypoints a plan asks for and a video of the execution, in the fields the sim backend fills.
 - ``ZenohRobot`` (entry point ``viewil.robots: ur10-zenoh``): the ``view_core`` Robot that talks to a host.
 - ``wire``: the versioned msgpack messages and their strict schemas; ``limits``: the safety limits;
   ``config``: ``HostConfig`` and ``ClientConfig`` from TOML; ``errors``: what goes wrong, by kind.
@@ -22,6 +26,7 @@ from viewil_robot.backend import Backend, BackendState, SimBackend, StopSignal
 from viewil_robot.client import ZenohRobot, ZenohRobotParams
 from viewil_robot.config import ClientConfig, HostConfig, ZenohSettings, load_client_config, load_host_config
 from viewil_robot.errors import (
+    CameraError,
     LimitError,
     MotionAbortedError,
     RemoteRobotError,
@@ -32,6 +37,7 @@ from viewil_robot.errors import (
     RobotHostLostError,
     RobotHostUnreachableError,
     RobotRequestTimeoutError,
+    RunLockedError,
     RunLogError,
     WireError,
 )
@@ -66,4 +72,6 @@ __all__ = [
     "RequestDeniedError",
     "RobotFaultError",
     "RunLogError",
+    "RunLockedError",
+    "CameraError",
 ]

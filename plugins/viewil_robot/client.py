@@ -15,7 +15,9 @@ A command the host's access control hides from this client's identity (an observ
 queryable while the host's token is there: ``RequestDeniedError``, at once, and nothing moved. Ctrl-C while a
 command waits sends the host a ``stop`` first (the arm stops), then raises ``KeyboardInterrupt``.
 
-Resumable runs: with ``run_dir``, every executed rollout is stored there as it arrives (``viewil_robot.runlog``);
+Resumable runs: with ``run_dir``, every executed rollout is stored there as it arrives (``viewil_robot.runlog``;
+one learner per run directory: a second one is refused with ``RunLockedError`` in ``connect()``, before it reaches
+the host);
 with ``resume`` as well, the rollouts already stored are handed back, in order and checked against the plans the
 learner asks for, without moving the arm (their resets are skipped too), and the arm takes over at the first plan
 past the log.
@@ -132,6 +134,9 @@ class ZenohRobot(Robot):
         self._log: RolloutLog | None = None
         self._replayed = 0
         self._reset_args: dict[str, Any] = {"seed": None, "scene": None}
+        #: the host's own wall time (validation to result, seconds) of the last execute it ran; the rest of the
+        #: round trip is the transport's (None before the first, and for rollouts replayed from a run's log)
+        self.last_host_wall_s: float | None = None
 
     def __repr__(self) -> str:
         c = self.config
@@ -143,7 +148,15 @@ class ZenohRobot(Robot):
         if self._session is not None:
             return
         name = self.config.robot_name
-        session = open_session(self.config.zenoh)
+        if self.params.run_dir is not None and self._log is None:
+            # first: a second learner on the run directory is refused before it reaches the host
+            self._log = RolloutLog(self.params.run_dir, resume=self.params.resume, robot_name=name)
+            self._replayed = 0
+        try:
+            session = open_session(self.config.zenoh)
+        except BaseException:
+            self.close()
+            raise
         self._session = session
         try:
             self._declared.append(session.liveliness().declare_token(client_token(name, self.client_id)))
@@ -151,16 +164,13 @@ class ZenohRobot(Robot):
                 session.liveliness().declare_subscriber(host_token(name), self._on_host, history=True)
             )
             self._info = self._fetch_info()
-            if self.params.run_dir is not None and self._log is None:
-                self._log = RolloutLog(self.params.run_dir, resume=self.params.resume, robot_name=name)
-                self._replayed = 0
-                if len(self._log):
-                    log.warning(
-                        "robot %s: resuming %s: %d rollouts are replayed from its log, then the arm takes over",
-                        name,
-                        self._log.path,
-                        len(self._log),
-                    )
+            if self._log is not None and len(self._log):
+                log.warning(
+                    "robot %s: resuming %s: %d rollouts are replayed from its log, then the arm takes over",
+                    name,
+                    self._log.path,
+                    len(self._log),
+                )
         except BaseException:
             self.close()
             raise
@@ -386,9 +396,11 @@ class ZenohRobot(Robot):
             "speed_mps": self.config.speed_mps,
             "accel_mps2": self.config.accel_mps2,
         }
+        self.last_host_wall_s = None
         if self._log is None:
             reply = self._request("execute", fields, timeout_s=self.config.execute_timeout_s)
             assert isinstance(reply, wire.ExecuteReply)
+            self.last_host_wall_s = reply.wall_s
             return reply.result.to_rollout()
         logged = {k: v for k, v in fields.items() if k != "client_id"}
         request = wire.pack("logged-execute", reset=self._reset_args, **logged)
@@ -407,6 +419,7 @@ class ZenohRobot(Robot):
         t0 = time.perf_counter()
         reply = self._request("execute", fields, timeout_s=self.config.execute_timeout_s)
         assert isinstance(reply, wire.ExecuteReply)
+        self.last_host_wall_s = reply.wall_s
         rollout = reply.result.to_rollout()
         self._log.append(request, wire.rollout_to_wire(rollout), wall_s=time.perf_counter() - t0)
         self._replayed = len(self._log)

@@ -13,7 +13,8 @@ connect certificate and key, ``enable_mtls``; endpoints then are ``tls/...``). T
 who may command the arm (``operators``) and who may only read its info and state (``observers``); the host turns it
 into Zenoh's ``access_control`` policy (``viewil_robot.transport.access_control``), matching an identity by its
 certificate's common name and/or its user name, whichever authentication is on. ``python -m viewil_robot.certs DIR``
-writes test credentials. Relative file paths in a config file are relative to that file's folder.
+writes test credentials. The host's ``[camera]`` table (``CameraSettings``) configures an ``ur-rtde`` host's RealSense
+camera. Relative file paths in a config file are relative to that file's folder.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ __all__ = [
     "SimBackendConfig",
     "UrRtdeBackendConfig",
     "ResetSettings",
+    "CameraSettings",
     "HostConfig",
     "ClientConfig",
     "read_toml",
@@ -278,6 +280,114 @@ class UrRtdeBackendConfig(Params):
     gripper_force: int = Field(100, ge=0, le=255, description="Robotiq force (0-255)")
     gripper_timeout_s: float = Field(5.0, gt=0, le=60, description="the longest one gripper motion may take")
     connect_timeout_s: float = Field(5.0, gt=0, le=120, description="gripper socket connect / reply timeout")
+    grasp_check_m: float = Field(
+        0.03,
+        ge=0,
+        le=0.2,
+        description="with waypoint views, a closed grasp is lifted this far (within the workspace) before its view, "
+        "so the camera sees whether the object came with the hand (as the sim's grasp_check_m)",
+    )
+
+
+#: the recording files librealsense plays back as a device: ROS 1 bags and (librealsense 2.59) ROS 2 sqlite bags
+PLAYBACK_SUFFIXES = (".bag", ".db3")
+#: ``[camera].hole_filling`` -> librealsense's ``holes_fill`` option (None: no filter)
+HOLE_FILLING = {"none": None, "fill_from_left": 0, "farthest": 1, "nearest": 2}
+Row4 = Annotated[list[float], Field(min_length=4, max_length=4)]
+
+
+class CameraSettings(Params):
+    """``[camera]``: the RealSense camera of an ``ur-rtde`` host (``viewil_robot.realsense_camera``).
+
+    serial: the device's serial number, or "first" (the only one connected). width_px / height_px / fps: the colour
+    stream, which is also the views' size (depth is aligned to it); depth_width_px / depth_height_px: the depth
+    stream's (default: the colour's). The camera-to-base extrinsics come from ``extrinsics_file`` (what ``viewil
+    calibrate`` writes: a recording's ``recording.json``, whose ``base_from_camera`` is read, or a JSON file holding
+    that key or a bare 4 x 4 list) or inline as ``base_from_camera``; exactly one of the two. hole_filling: the
+    librealsense hole-filling filter's mode on the aligned depth ("none": holes stay NaN). warmup_frames: framesets
+    dropped after the stream starts (auto-exposure settles). frame_timeout_s: a camera that delivers no frameset
+    with depth and colour for this long has failed (a motion that needs it is stopped). video_hz: the rate of an
+    execution's video (``render``). playback: a ``.bag`` / ``.db3`` recording played back in real time in place of
+    the device (a dry run of the host; the tests); playback_repeat: loop it (off: it plays once, then the camera
+    times out).
+    """
+
+    serial: str = Field("first", pattern=r"^(first|[A-Za-z0-9_-]{1,64})$", description='serial number or "first"')
+    width_px: int = Field(640, ge=16, le=4096, description="colour stream (and views) width")
+    height_px: int = Field(480, ge=16, le=4096, description="colour stream (and views) height")
+    fps: int = Field(30, ge=1, le=300, description="frame rate of both streams")
+    depth_width_px: int | None = Field(None, ge=16, le=4096, description="depth stream width (None: width_px)")
+    depth_height_px: int | None = Field(None, ge=16, le=4096, description="depth stream height (None: height_px)")
+    extrinsics_file: Path_ | None = Field(None, description="camera-to-base transform: viewil calibrate's output")
+    base_from_camera: Annotated[list[Row4], Field(min_length=4, max_length=4)] | None = Field(
+        None, description="or the 4 x 4 inline (rows)"
+    )
+    hole_filling: Literal["none", "fill_from_left", "farthest", "nearest"] = Field(
+        "farthest", description="librealsense hole filling on the aligned depth"
+    )
+    warmup_frames: int = Field(30, ge=0, le=10_000, description="framesets dropped after the stream starts")
+    frame_timeout_s: float = Field(1.0, gt=0, le=60, description="no frameset this long: the camera failed")
+    video_hz: float = Field(10.0, gt=0, le=300, description="frame rate of an execution's video")
+    playback: Path_ | None = Field(None, description="a .bag / .db3 recording played back in place of the device")
+    playback_repeat: bool = Field(True, description="loop the playback")
+
+    @model_validator(mode="after")
+    def _complete(self) -> CameraSettings:
+        if (self.extrinsics_file is None) == (self.base_from_camera is None):
+            raise ValueError(
+                "extrinsics_file: give the camera-to-base extrinsics as extrinsics_file (viewil calibrate's "
+                "recording.json) or as base_from_camera, exactly one of them"
+            )
+        if self.playback is not None and not self.playback.lower().endswith(PLAYBACK_SUFFIXES):
+            raise ValueError(f"playback: expected a RealSense recording ({' or '.join(PLAYBACK_SUFFIXES)})")
+        if self.playback is not None and self.serial != "first":
+            raise ValueError('serial: a playback stands in for the device; leave serial out (or "first")')
+        return self
+
+    def resolve(self, base: Path | None) -> CameraSettings:
+        return self.model_copy(
+            update={
+                "extrinsics_file": _resolved(self.extrinsics_file, base),
+                "playback": _resolved(self.playback, base),
+            }
+        )
+
+    def extrinsics(self) -> np.ndarray:
+        """(4, 4) float64 base_from_camera (Camera.world_from_camera), read and checked to be rigid; ConfigError
+        naming ``camera.extrinsics_file`` (or ``camera.base_from_camera``) otherwise.
+        """
+        if self.extrinsics_file is None:
+            return _rigid(self.base_from_camera, "camera.base_from_camera")
+        field = "camera.extrinsics_file"
+        text = _read_text(self.extrinsics_file, field)
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ConfigError(f"{field}: {self.extrinsics_file} is not JSON: {exc}", key="extrinsics_file") from None
+        if isinstance(data, dict):
+            if "base_from_camera" not in data:
+                raise ConfigError(
+                    f"{field}: {self.extrinsics_file} has no base_from_camera (keys: {', '.join(sorted(data))}); "
+                    "run viewil calibrate on a recording of this camera",
+                    key="extrinsics_file",
+                )
+            data = data["base_from_camera"]
+        return _rigid(data, f"{field} ({self.extrinsics_file})")
+
+
+def _rigid(value: Any, field: str) -> np.ndarray:
+    """``value`` as a (4, 4) rigid transform (a rotation and a translation), or ConfigError naming ``field``."""
+    key = field.split(" ", 1)[0].rsplit(".", 1)[-1]
+    try:
+        T = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        T = np.zeros(0)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ConfigError(f"{field}: expected a 4 x 4 transform of finite numbers, got {str(value)[:200]}", key=key)
+    R = T[:3, :3]
+    if not (np.allclose(T[3], [0, 0, 0, 1]) and np.allclose(R.T @ R, np.eye(3), atol=1e-4) and np.linalg.det(R) > 0):
+        raise ConfigError(f"{field}: not a rigid transform (a rotation and a translation): {T.tolist()}", key=key)
+    return T
 
 
 class ResetSettings(Params):
@@ -294,7 +404,7 @@ class ResetSettings(Params):
 
 class HostConfig(Params):
     """``viewil robot-host --config host.toml``: the robot's ``name`` (key prefix ``viewil/robots/<name>``), the
-    zenoh session, the backend, the limits, the reset mode.
+    zenoh session, the backend, the limits, the reset mode, who may do what, and (``ur-rtde``) the camera.
     """
 
     name: str = Field(pattern=ID_PATTERN)
@@ -305,6 +415,7 @@ class HostConfig(Params):
     limits: Limits
     reset: ResetSettings = Field(default_factory=ResetSettings)
     access: AccessSettings | None = Field(None, description="who may command, who may only read")
+    camera: CameraSettings | None = Field(None, description="the ur-rtde backend's RealSense camera")
 
     @model_validator(mode="after")
     def _real_arm(self) -> HostConfig:
@@ -317,6 +428,14 @@ class HostConfig(Params):
             lo, hi = np.array(self.limits.workspace_lower_m), np.array(self.limits.workspace_upper_m)
             if np.any(np.array(b.home_position_m) < lo) or np.any(np.array(b.home_position_m) > hi):
                 raise ValueError(f"backend.home_position_m {b.home_position_m} lies outside the limits' workspace")
+        return self
+
+    @model_validator(mode="after")
+    def _camera(self) -> HostConfig:
+        if self.camera is not None and not isinstance(self.backend, UrRtdeBackendConfig):
+            raise ValueError(
+                "camera: [camera] is the ur-rtde backend's RealSense camera; the sim backend renders its own"
+            )
         return self
 
     @model_validator(mode="after")
@@ -381,7 +500,9 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 def load_host_config(path: str | Path) -> HostConfig:
     """The host config in ``path``; ConfigError naming the file and the field."""
     config = parse_params(str(path), HostConfig, read_toml(path), source=str(path))
-    return config.model_copy(update={"zenoh": config.zenoh.resolve(Path(path).resolve().parent)})
+    base = Path(path).resolve().parent
+    camera = None if config.camera is None else config.camera.resolve(base)
+    return config.model_copy(update={"zenoh": config.zenoh.resolve(base), "camera": camera})
 
 
 def load_client_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> ClientConfig:

@@ -22,6 +22,8 @@ __all__ = [
     "RequestDeniedError",
     "RobotFaultError",
     "RunLogError",
+    "RunLockedError",
+    "CameraError",
 ]
 
 
@@ -92,3 +94,25 @@ class RunLogError(ViewilError, ValueError):
     """A run's rollout log cannot be used: it exists without ``resume``, is not one, or the resumed run asks for
     other plans than the ones it holds (other settings or seed than the run it continues).
     """
+
+
+class RunLockedError(RunLogError):
+    """Another learner holds the run directory's lock (``lock_path``), held by ``holder`` (pid and host, as it
+    wrote them); one learner per run directory.
+    """
+
+    def __init__(self, message: str, *, lock_path: str, holder: dict[str, object]) -> None:
+        super().__init__(message)
+        self.lock_path = lock_path
+        self.holder = holder
+
+
+class CameraError(ViewilError, ConnectionError):
+    """The host's camera cannot be opened (no device, a playback file that is missing or unreadable, streams the
+    device does not offer) or stopped delivering frames; ``field`` is the ``[camera]`` setting involved.
+    """
+
+    def __init__(self, message: str, *, field: str = "camera") -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.reason = message

@@ -66,9 +66,11 @@ class Refusal(Exception):
 def make_backend(config: HostConfig, *, registry: Registry | None = None) -> Backend:
     """The backend ``config.backend`` names; ConfigError when the simulated robot is faster than the limits allow."""
     if config.backend.kind == "ur-rtde":
+        from viewil_robot.realsense_camera import RealSenseCamera
         from viewil_robot.ur_rtde_backend import UrRtdeBackend
 
-        return UrRtdeBackend(config.backend)
+        camera = None if config.camera is None else RealSenseCamera(config.camera)
+        return UrRtdeBackend(config.backend, camera=camera)
     backend = SimBackend(config.backend, registry=registry)
     top = config.limits.max_tcp_speed_mps
     if backend.speed_mps is not None and backend.speed_mps > top:

@@ -17,11 +17,22 @@ checked every plan against its limits; this backend runs it as follows:
 Every call into the RTDE control interface holds one lock, so ``stop`` (from the host's other threads) and the
 motion loop never interleave inside ur_rtde.
 
-What a real arm cannot measure: this backend has no camera (RealSense capture is not built), so it refuses
-``render`` and ``waypoint_frames``, and the object is not observed; ``holding`` is the gripper's own object
-detection (Robotiq ``OBJ`` 1 or 2), while the object fields of the result carry the TCP track (``info
-["object_measured"] = False``), placeholders that a camera observer replaces. ``reset`` only homes the arm (a person
-sets the scene: the host's ``reset.mode = "person"``).
+The camera (``[camera]`` in the host's config, ``viewil_robot.realsense_camera``; ``pip install 'viewil[realsense]'``):
+a RealSense streaming colour and depth, depth aligned to colour and hole-filled, the colour stream's intrinsics and
+the configured camera-to-base extrinsics (``camera``, what the host tells its clients). An execution that asks for
+``waypoint_frames`` (True: every row; or the rows listed) gets in ``view_rows`` / ``waypoint_rgb`` /
+``waypoint_depth_m`` the first frameset after the arm's arrival at each of those rows (after the gripper's action at
+a row where it acts; where it closes, after the grasp check's lift of ``grasp_check_m``, as in the sim), as the sim
+backend fills them; with ``render``, ``frames`` is a video of the execution at the
+camera's ``video_hz``. The camera is checked before the plan (a failing one: nothing moves, code "fault") and
+watched while the arm moves: a camera that stops delivering frames, or a view that does not come within the
+camera's ``frame_timeout_s``, stops the arm (stopL) and aborts the plan with code "fault". Without a ``[camera]``
+the backend refuses ``render`` and ``waypoint_frames``.
+
+What the backend does not measure: the object. ``holding`` is the gripper's own object detection (Robotiq ``OBJ``
+1 or 2), while the object fields of the result carry the TCP track (``info["object_measured"] = False``),
+placeholders that a camera observer (``--observer camera``, on the views above) replaces. ``reset`` only homes the
+arm (a person sets the scene: the host's ``reset.mode = "person"``).
 
 ``RobotiqGripper`` speaks the URCap's ASCII protocol on port 63352: ``SET VAR VALUE [VAR VALUE ...]`` answered
 ``ack``, ``GET VAR`` answered ``VAR value``; variables ACT (activate), GTO (go to), POS (requested / actual
@@ -43,9 +54,10 @@ from view_core.errors import ConfigError
 from view_core.model import Box, Camera, Plan, RolloutResult, Scene
 from viewil_robot.backend import Backend, BackendState, StopSignal
 from viewil_robot.config import UrRtdeBackendConfig
-from viewil_robot.errors import LimitError, MotionAbortedError
+from viewil_robot.errors import CameraError, LimitError, MotionAbortedError, WireError
+from viewil_robot.realsense_camera import Capture, RealSenseCamera
 
-__all__ = ["UrRtdeBackend", "RobotiqGripper", "SAFETY_MODES", "INSTALL_HINT", "blend_radii", "pieces"]
+__all__ = ["UrRtdeBackend", "RobotiqGripper", "SAFETY_MODES", "INSTALL_HINT", "blend_radii", "pieces", "view_rows"]
 
 INSTALL_HINT = "ur_rtde is needed for the ur-rtde backend: pip install 'viewil[ur]'"
 #: UR safety modes (RTDEReceiveInterface.getSafetyMode) by number
@@ -171,12 +183,31 @@ def pieces(gripper: np.ndarray, start_closed: bool) -> list[tuple[int, int]]:
     return out
 
 
+def view_rows(waypoint_frames: bool | Sequence[int], n: int) -> list[int] | None:
+    """The plan rows to view, increasing: None for False, every row for True, else the rows listed (duplicates
+    once); WireError naming ``waypoint_frames`` for a row outside [0, n).
+    """
+    if waypoint_frames is False:
+        return None
+    if waypoint_frames is True:
+        return list(range(n))
+    rows = sorted({int(r) for r in waypoint_frames})
+    if rows and (rows[0] < 0 or rows[-1] >= n):
+        raise WireError(f"rows must lie in [0, {n}) for a plan of {n} waypoints, got {rows}", field="waypoint_frames")
+    return rows
+
+
+def _stack(arrays: list[np.ndarray], empty: tuple[int, ...], dtype: type) -> np.ndarray:
+    return np.stack(arrays) if arrays else np.zeros(empty, dtype=dtype)
+
+
 class UrRtdeBackend(Backend):
     """A UR arm behind the host (``config``: ``UrRtdeBackendConfig``).
 
     control_factory / receive_factory / gripper_factory: make the two RTDE interfaces (called with the robot's
     address and frequency) and the gripper; by default ur_rtde's ``RTDEControlInterface`` / ``RTDEReceiveInterface``
-    and ``RobotiqGripper``. Tests pass recording fakes of the transports here.
+    and ``RobotiqGripper``. Tests pass recording fakes of the transports here. camera: the scene camera (opened on
+    connect, before the arm), or None.
     """
 
     def __init__(
@@ -186,8 +217,10 @@ class UrRtdeBackend(Backend):
         control_factory: Callable[[str, float], Any] | None = None,
         receive_factory: Callable[[str, float], Any] | None = None,
         gripper_factory: Callable[[UrRtdeBackendConfig], RobotiqGripper] | None = None,
+        camera: RealSenseCamera | None = None,
     ) -> None:
         self.config = config
+        self._camera = camera
         self.name = f"ur-rtde:{config.robot_ip}"
         self._control_factory = control_factory
         self._receive_factory = receive_factory
@@ -205,6 +238,15 @@ class UrRtdeBackend(Backend):
     def connect(self) -> None:
         if self._control is not None:
             return
+        if self._camera is not None:
+            self._camera.open()  # first: a camera that cannot stream leaves no arm connection behind
+        try:
+            self._connect_arm()
+        except BaseException:
+            self.close()
+            raise
+
+    def _connect_arm(self) -> None:
         c = self.config
         control_factory, receive_factory = self._control_factory, self._receive_factory
         if control_factory is None or receive_factory is None:
@@ -239,17 +281,21 @@ class UrRtdeBackend(Backend):
         control, self._control = self._control, None
         receive, self._receive = self._receive, None
         gripper, self._gripper = self._gripper, None
-        if control is not None:
-            with self._rtde:
-                try:
-                    control.stopL(self.config.stop_decel_mps2)
-                finally:
-                    control.stopScript()
-                    control.disconnect()
-        if receive is not None:
-            receive.disconnect()
-        if gripper is not None:
-            gripper.close()
+        try:
+            if control is not None:
+                with self._rtde:
+                    try:
+                        control.stopL(self.config.stop_decel_mps2)
+                    finally:
+                        control.stopScript()
+                        control.disconnect()
+            if receive is not None:
+                receive.disconnect()
+            if gripper is not None:
+                gripper.close()
+        finally:
+            if self._camera is not None:
+                self._camera.close()
 
     def _kick_loop(self) -> None:
         """Kick the watchdog at 2.5 times its minimum rate while connected (the motion loop kicks it too)."""
@@ -276,7 +322,13 @@ class UrRtdeBackend(Backend):
 
     @property
     def camera(self) -> Camera | None:
-        return None
+        """The RealSense's camera once connected (intrinsics from its stream), None without a ``[camera]``."""
+        if self._camera is None:
+            return None
+        try:
+            return self._camera.camera
+        except CameraError:  # not connected yet
+            return None
 
     def state(self) -> BackendState:
         if self._receive is None:
@@ -289,19 +341,21 @@ class UrRtdeBackend(Backend):
         with self._rtde:
             if self._control is not None and not self._control.isProgramRunning():
                 faults.append("control_script_stopped")
+        if self._camera is not None and self._camera.failure is not None:
+            faults.append("camera_failed")
         mode = int(self._receive.getSafetyMode())
         return BackendState(faults=tuple(faults), safety_mode=SAFETY_MODES.get(mode, f"mode_{mode}"))
 
     def _check_fault(self, doing: str) -> None:
         st = self.state()
-        arm_faults = [f for f in st.faults if f != "control_script_stopped"]
+        arm_faults = [f for f in st.faults if f not in ("control_script_stopped", "camera_failed")]
         if arm_faults:
             raise MotionAbortedError(
                 f"the arm is in {' and '.join(arm_faults)} (safety mode {st.safety_mode}) {doing}; clear it at "
                 "the teach pendant first",
                 code="fault",
             )
-        if st.faults:
+        if "control_script_stopped" in st.faults:
             raise MotionAbortedError(f"ur_rtde's control script is not running {doing}", code="fault")
 
     # motions ---------------------------------------------------------------------------------------------------
@@ -333,35 +387,52 @@ class UrRtdeBackend(Backend):
         accel_mps2: float,
         stop: StopSignal,
     ) -> RolloutResult:
-        if render or (waypoint_frames is not False and len(np.atleast_1d(waypoint_frames)) > 0):
+        m = len(plan)
+        rows = view_rows(waypoint_frames, m)
+        camera = self._camera
+        if camera is None and (render or rows):
             raise LimitError(
-                "the ur-rtde backend has no camera (RealSense capture is not built); ask for no frames",
+                "this ur-rtde host has no camera (no [camera] in its config); ask for no frames",
                 field="render" if render else "waypoint_frames",
             )
         self._check_fault("before the plan")
-        c = self.config
-        t0 = time.monotonic()
-        p = np.asarray(plan.positions_m, dtype=np.float64)
-        g = np.asarray(plan.gripper, dtype=np.float64)
-        m = len(p)
-        ee = np.full((m, 3), np.nan)
-        holding = np.zeros(m, dtype=bool)
-        for a, b in pieces(g, self._closed_gripper):
-            if stop.is_set():
-                raise self._stopped(stop)
-            blends = blend_radii(p[a:b], c.blend_m)
-            path = [[*p[i], *c.tool_rotvec_rad, speed_mps, accel_mps2, float(blends[i - a])] for i in range(a, b)]
-
-            def arrived(k: int, a: int = a) -> None:
-                ee[a + k] = self._tcp_m()
-                holding[a + k] = self._holding
-
-            self._run_path(path, stop, on_arrival=arrived)
-            last = b - 1
-            want = bool(g[last] >= 0.5)
-            if self._gripper is not None and want != self._closed_gripper:
-                self._grip(want)
-                holding[last] = self._holding
+        capturing = camera is not None and (render or bool(rows))
+        if capturing:
+            assert camera is not None
+            try:
+                camera.begin(stop=stop, video=render)
+            except CameraError as exc:
+                raise MotionAbortedError(str(exc), code="fault") from exc
+        capture: Capture | None = None
+        try:
+            ee, holding, t0 = self._run_plan(plan, rows or (), speed_mps, accel_mps2, stop)
+            if capturing:
+                assert camera is not None
+                capture = camera.end()
+        except CameraError as exc:
+            self.stop()
+            raise MotionAbortedError(f"{exc}; the arm was stopped", code="fault") from exc
+        finally:
+            if capturing and capture is None:
+                assert camera is not None
+                camera.abort()
+        info: dict[str, Any] = {"object_measured": False, "backend": self.name}
+        views: dict[str, Any] = {}
+        if rows is not None and camera is not None:
+            size = (camera.camera.height_px, camera.camera.width_px)
+            got = [capture.views[r] for r in rows] if capture is not None else []
+            views = {
+                "view_rows": np.asarray(rows, dtype=np.int64),
+                "waypoint_rgb": _stack([v.rgb for v in got], (0, *size, 3), np.uint8),
+                "waypoint_depth_m": _stack([v.depth_m for v in got], (0, *size), np.float32),
+            }
+        if capture is not None and camera is not None:
+            info["camera"] = {
+                "source": camera.description,
+                "view_frame_numbers": [capture.views[r].frame_number for r in rows or ()],
+                "view_delay_s": [round(capture.delays_s[r], 6) for r in rows or ()],
+                "video_truncated": capture.video_truncated,
+            }
         return RolloutResult(
             ee_positions_m=ee,
             object_positions_m=ee.copy(),
@@ -371,8 +442,69 @@ class UrRtdeBackend(Backend):
             object_upright=True,
             object_lost=False,
             duration_s=time.monotonic() - t0,
-            info={"object_measured": False, "backend": self.name},
+            frames=capture.video if capture is not None and render else None,
+            info=info,
+            **views,
         )
+
+    def _run_plan(
+        self, plan: Plan, rows: Sequence[int], speed_mps: float, accel_mps2: float, stop: StopSignal
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """Move through ``plan`` piece by piece; the TCP (M, 3) and holding (M,) on arrival at each row, and the
+        start time. The camera is asked for the view of each of ``rows`` on arrival (after the gripper acts there).
+        """
+        c = self.config
+        t0 = time.monotonic()
+        p = np.asarray(plan.positions_m, dtype=np.float64)
+        g = np.asarray(plan.gripper, dtype=np.float64)
+        m = len(p)
+        ee = np.full((m, 3), np.nan)
+        holding = np.zeros(m, dtype=bool)
+        wanted = frozenset(rows)
+        for a, b in pieces(g, self._closed_gripper):
+            if stop.is_set():
+                raise self._stopped(stop)
+            last = b - 1
+            want = bool(g[last] >= 0.5)
+            acts = self._gripper is not None and want != self._closed_gripper
+            blends = blend_radii(p[a:b], c.blend_m)
+            path = [[*p[i], *c.tool_rotvec_rad, speed_mps, accel_mps2, float(blends[i - a])] for i in range(a, b)]
+
+            def arrived(k: int, a: int = a, last: int = last, acts: bool = acts) -> None:
+                row = a + k
+                ee[row] = self._tcp_m()
+                holding[row] = self._holding
+                if row in wanted and not (row == last and acts):
+                    self._view(row)
+
+            self._run_path(path, stop, on_arrival=arrived)
+            if acts:
+                self._grip(want)
+                holding[last] = self._holding
+                if want and last in wanted and c.grasp_check_m > 0:
+                    self._lift_for_grasp_check(float(p[:, 2].max()), speed_mps, accel_mps2, stop)
+                    ee[last] = self._tcp_m()
+                if last in wanted:
+                    self._view(last)
+        return ee, holding, t0
+
+    def _lift_for_grasp_check(self, top_z_m: float, speed_mps: float, accel_mps2: float, stop: StopSignal) -> None:
+        """The grasp check a camera needs (as the sim's): the closed hand rises ``grasp_check_m`` straight up before
+        the grasp row's view; the next piece starts from there. Capped at ``top_z_m`` (the plan's highest waypoint,
+        which the host checked against its limits) and the workspace's top, so the lift stays in the checked z range.
+        """
+        c = self.config
+        up = self._tcp_m()
+        z = min(up[2] + c.grasp_check_m, top_z_m, c.workspace_upper_m[2])
+        if z <= up[2] + 1e-4:
+            return  # no room to lift within the checked range
+        up[2] = z
+        row = [*up, *c.tool_rotvec_rad, speed_mps, accel_mps2, 0.0]
+        self._run_path([row], stop, on_arrival=lambda k: None)
+
+    def _view(self, row: int) -> None:
+        if self._camera is not None:
+            self._camera.request(row)
 
     def _stopped(self, stop: StopSignal) -> MotionAbortedError:
         self.stop()

@@ -32,18 +32,20 @@ constraint, tried first, lagged ~1 cm behind a lift). It moves exactly with the 
 physics takes over again at the release (it settles on the table). ``contact`` is true exactly while it is held.
 
 Rendering: ``viewil_sim.renderer`` (EGL where it loads, else the tiny renderer with a warning), with the
-body-and-link segmentation mask. Frames are labelled, encoded and written by one background thread while the next
-frame renders.
+body-and-link segmentation mask. A recording is made in two steps: ``HumanWorld.simulate`` runs the physics and
+keeps, per frame, every body's pose vector (``viewil_sim.poses``); then the frames are drawn from those vectors,
+labelled, encoded and written, in this process (``workers=1``) or shared with helper processes that rebuild the
+same world (``viewil_sim.human_render``), one per core by default where the recording is long enough to pay for
+them. Both ways write the same bytes. In each process one background thread encodes while the next frame renders.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import shutil
 import tempfile
-from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -61,7 +63,21 @@ from viewil_sim.config import TIME_STEP_S, SimConfig
 from viewil_sim.cup import TAG, CupSpec
 from viewil_sim.demos import CUP_REGION, make_script
 from viewil_sim.hand import GLOVE_RGBA, PALM_RGBA, GloveHand
-from viewil_sim.renderer import FrameGrabber, RendererChoice, label_image
+from viewil_sim.human_render import (
+    CHUNK_FRAMES,
+    PARTS_DIR,
+    PNG_COMPRESSION,
+    FrameFailed,
+    RenderPool,
+    auto_workers,
+    draw_frames,
+    make_chunks,
+    merge_parts,
+    remove_partial,
+    world_key,
+)
+from viewil_sim.poses import PoseLayout
+from viewil_sim.renderer import FrameGrabber, RendererChoice
 from viewil_sim.stage import TABLE_HEIGHT_M
 
 __all__ = [
@@ -70,6 +86,7 @@ __all__ = [
     "HumanDemo",
     "HumanWorld",
     "Timeline",
+    "make_rig",
     "plan_demo",
     "record_human",
     "scene_from_json",
@@ -157,6 +174,26 @@ class HumanDemo:
     targets: list[str]
     goals_m: list[np.ndarray]
     timeline: Timeline
+
+    def n_frames(self, fps: float) -> int:
+        """Frames of the recording at ``fps``: 0, 1/fps, ... up to the end of the motion."""
+        return math.floor(self.timeline.end_s * fps + 1e-9) + 1
+
+    def fingerprint(self) -> str:
+        """A digest of the whole plan (objects, goals, motion): two processes that plan alike get the same."""
+        tl = self.timeline
+        blob = {
+            "task": self.task,
+            "objects": [o.to_json() for o in self.objects],
+            "targets": self.targets,
+            "goals_m": [np.asarray(g).tolist() for g in self.goals_m],
+            "times": tl.times,
+            "wrists": [np.asarray(w).tolist() for w in tl.wrists],
+            "curls": tl.curls,
+            "events": tl.events,
+            "corners": [np.asarray(w).tolist() for w in tl.corners],
+        }
+        return hashlib.sha256(json.dumps(blob, allow_nan=False).encode()).hexdigest()
 
 
 def _target(name: str, xy: np.ndarray, cfg: SimConfig) -> ObjectSpec:
@@ -248,36 +285,6 @@ def plan_demo(task: str, cfg: SimConfig, *, clutter: int, workspace: Box, camera
     )
 
 
-class _Writer:
-    """A RecordingWriter fed by one background thread (order kept; at most ``depth`` frames pending), which also
-    turns the renderer's body-and-link mask into label ids through ``table`` (``viewil_sim.renderer.label_image``).
-    """
-
-    def __init__(self, writer: RecordingWriter, table: np.ndarray, depth: int = 6) -> None:
-        self.writer = writer
-        self.table = table
-        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viewil-demo-writer")
-        self.pending: deque[Future[None]] = deque()
-        self.depth = depth
-
-    def _write(self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw_segmentation: np.ndarray) -> None:
-        self.writer.write(time_s, rgb, depth_m, label_image(raw_segmentation, self.table))
-
-    def put(self, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw_segmentation: np.ndarray) -> None:
-        while len(self.pending) >= self.depth:
-            self.pending.popleft().result()
-        self.pending.append(self.pool.submit(self._write, time_s, rgb, depth_m, raw_segmentation))
-
-    def close(self, *, ok: bool) -> None:
-        try:
-            while self.pending:
-                self.pending.popleft().result()
-            if ok:
-                self.writer.close()
-        finally:
-            self.pool.shutdown(wait=True)
-
-
 def _check_fps(fps: float) -> int:
     steps = 1.0 / TIME_STEP_S / fps if fps > 0 else math.inf
     if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and 10 <= fps <= 60):
@@ -292,70 +299,139 @@ def _json(path: Path, data: dict[str, Any]) -> None:
     path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
 
 
-def record_human(
-    cfg: SimConfig, request: DemoRequest, *, out_dir: str | Path, workspace: Box, robot: str = "pybullet-panda"
-) -> Path:
-    """Record ``request`` into ``out_dir`` (module docstring); returns ``out_dir``."""
-    task, clutter, seed, fps = request.task, request.clutter, request.seed, request.fps
-    width_px, height_px, renderer = request.width_px, request.height_px, cast(RendererChoice, request.renderer)
-    per = _check_fps(fps)
-    if width_px < 16 or height_px < 12:
-        raise ConfigError(f"demo record: the image must be at least 16 x 12 pixels, got {width_px} x {height_px}")
-    out = Path(out_dir)
-    rig = CameraRig(
+def make_rig(cfg: SimConfig, width_px: int, height_px: int) -> CameraRig:
+    """The recording's camera: the world's fixed camera pose and field of view at ``width_px`` x ``height_px``."""
+    return CameraRig(
         width_px=int(width_px),
         height_px=int(height_px),
         fov_deg=cfg.camera_fov_deg,
         eye_m=cfg.camera_eye_m,
         target_m=cfg.camera_target_m,
     )
+
+
+def record_human(
+    cfg: SimConfig,
+    request: DemoRequest,
+    *,
+    out_dir: str | Path,
+    workspace: Box,
+    robot: str = "pybullet-panda",
+    workers: int | None = None,
+    chunk_frames: int = CHUNK_FRAMES,
+    draw_in_main: bool = True,
+) -> Path:
+    """Record ``request`` into ``out_dir`` (module docstring); returns ``out_dir``.
+
+    workers: processes that draw frames: 1 draws them in this process after the simulation; N > 1 adds N - 1
+    helper processes (``viewil_sim.human_render``); None: ``auto_workers`` (one per available core where the
+    recording is long enough to pay for a helper's start). The files are the same whichever. chunk_frames: frames a
+    process takes at a time; draw_in_main=False leaves all the drawing to ``workers`` helpers (for tests: every
+    frame then comes from another interpreter). A failure leaves ``out_dir`` as it was (absent, or empty).
+    """
+    task, clutter, seed, fps = request.task, request.clutter, request.seed, request.fps
+    width_px, height_px, renderer = request.width_px, request.height_px, cast(RendererChoice, request.renderer)
+    per = _check_fps(fps)
+    if width_px < 16 or height_px < 12:
+        raise ConfigError(f"demo record: the image must be at least 16 x 12 pixels, got {width_px} x {height_px}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError(
+            f"demo record: workers must be an integer >= 1 (or None: auto), got {workers!r}", key="workers"
+        )
+    out = Path(out_dir)
+    rig = make_rig(cfg, width_px, height_px)
     demo = plan_demo(task, cfg, clutter=clutter, workspace=workspace, camera=rig.camera, seed=seed)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise RecordingError("already exists and is not an empty folder; choose a new one", path=out)
-    world = HumanWorld(cfg, rig, demo, renderer)
+    n_frames = demo.n_frames(fps)
+    n = auto_workers(n_frames, width_px, height_px) if workers is None else workers
+    helpers = n if not draw_in_main else n - 1
+    existed = out.exists()
     try:
-        provenance = {
-            "source": "viewil demo record",
-            "robot": robot,
-            "task": task,
-            "seed": int(seed),
-            "clutter": int(clutter),
-            "fps": float(fps),
-            "renderer": world.grabber.kind,
-            "truth": TRUTH_FILE,
-            "scene": SCENE_FILE,
-        }
-        recording = RecordingWriter(
-            path=out,
-            camera=rig.camera,
-            provenance=provenance,
-            png_compression=1,
-            segmentation_labels=world.segmentation_labels,
-        )
-        writer = _Writer(recording, world.segmentation_table)
-        ok = False
+        pool = None
+        if helpers > 0:
+            (out / PARTS_DIR).mkdir(parents=True)
+            setup = {
+                "config": cfg.model_dump_json(),
+                "workspace": {"lower": workspace.lower.tolist(), "upper": workspace.upper.tolist()},
+                "request": {
+                    "task": task,
+                    "clutter": clutter,
+                    "seed": seed,
+                    "fps": fps,
+                    "width_px": width_px,
+                    "height_px": height_px,
+                    "renderer": renderer,
+                },
+                "parts": str(out / PARTS_DIR),
+            }
+            # started first: their interpreters and worlds come up while this process builds its own and simulates
+            pool = RenderPool(helpers, setup=setup, parts=out / PARTS_DIR, out=out)
         try:
-            truth = world.run(per, fps, writer)
-            ok = True
+            world = HumanWorld(cfg, rig, demo, renderer)
+            try:
+                truth, poses = world.simulate(per, fps)
+                finite = np.isfinite(poses).all(axis=1)
+                if not finite.all():
+                    raise FrameFailed("the simulation gave a non-finite pose", frame=int(np.argmin(finite)))
+                times_s = np.arange(n_frames) / fps
+                provenance = {
+                    "source": "viewil demo record",
+                    "robot": robot,
+                    "task": task,
+                    "seed": int(seed),
+                    "clutter": int(clutter),
+                    "fps": float(fps),
+                    "renderer": world.grabber.kind,
+                    "truth": TRUTH_FILE,
+                    "scene": SCENE_FILE,
+                }
+                if pool is None:
+                    recording = RecordingWriter(
+                        path=out,
+                        camera=rig.camera,
+                        provenance=provenance,
+                        png_compression=PNG_COMPRESSION,
+                        segmentation_labels=world.segmentation_labels,
+                    )
+                    draw_frames(world, recording, start=0, times_s=times_s, poses=poses)
+                else:
+                    chunks = make_chunks(times_s, poses, chunk_frames)
+                    key = world_key(world, fingerprint=demo.fingerprint(), config_json=cfg.model_dump_json())
+                    pool.run(chunks, expected=key, provenance=provenance, world=world if draw_in_main else None)
+                    merge_parts(out / PARTS_DIR, len(chunks), out)
+            finally:
+                world.close()
         finally:
-            writer.close(ok=ok)
-    finally:
-        world.close()
-    scene = {
-        "format": "viewil-scene",
-        "version": 1,
-        "task": task,
-        "table_top_z_m": 0.0,
-        "targets": demo.targets,
-        "objects": [o.to_json() for o in demo.objects],
-    }
-    _json(out / SCENE_FILE, scene)
-    _json(out / TRUTH_FILE, truth)
+            if pool is not None:
+                pool.close()
+        if pool is not None:
+            shutil.rmtree(out / PARTS_DIR)
+        scene = {
+            "format": "viewil-scene",
+            "version": 1,
+            "task": task,
+            "table_top_z_m": 0.0,
+            "targets": demo.targets,
+            "objects": [o.to_json() for o in demo.objects],
+        }
+        _json(out / SCENE_FILE, scene)
+        _json(out / TRUTH_FILE, truth)
+    except FrameFailed as exc:
+        remove_partial(out, existed=existed)
+        raise RecordingError(exc.reason, path=out, frame=exc.frame) from exc
+    except BaseException:
+        remove_partial(out, existed=existed)
+        raise
     return out
 
 
 class HumanWorld:
-    """The pybullet world of one human demonstration (no robot): table, objects, hand, renderer."""
+    """The pybullet world of one human demonstration (no robot): table, objects, hand, renderer.
+
+    Built the same way from the same plan in any process: the same body ids, joints and segmentation table
+    (``layout``, ``segmentation_table``), which is what lets another process draw its frames (``simulate``'s poses).
+    """
 
     def __init__(self, cfg: SimConfig, rig: CameraRig, demo: HumanDemo, renderer: RendererChoice) -> None:
         try:
@@ -392,6 +468,7 @@ class HumanWorld:
             self.bodies = {o.name: load(c, o, Path(self._folder), cup=cup) for o in demo.objects}
             self.hand = GloveHand(c)
             self.segmentation_labels, self.segmentation_table = self._segmentation()
+            self.layout = PoseLayout.of(c)
         except BaseException:
             self.close()
             raise
@@ -424,10 +501,13 @@ class HumanWorld:
             self.client = None
         shutil.rmtree(self._folder, ignore_errors=True)
 
-    def run(self, per: int, fps: float, writer: _Writer) -> dict[str, Any]:
-        """Step, pose, render and record every frame; the truth as ``truth.json`` holds it."""
+    def simulate(self, per: int, fps: float) -> tuple[dict[str, Any], np.ndarray]:
+        """Step and pose the demonstration, ``per`` physics steps a frame: (the truth as ``truth.json`` holds it,
+        (N, ``layout.size``) every frame's pose vector, ``viewil_sim.poses``). Nothing is drawn: a frame's pixels
+        depend only on its pose vector, so any world built from the same plan can draw it (``human_render``).
+        """
         c, tl, demo = self.client, self.demo.timeline, self.demo
-        n_frames = math.floor(tl.end_s * fps + 1e-9) + 1
+        n_frames = demo.n_frames(fps)
         total = (n_frames - 1) * per
         events: dict[int, list[tuple[str, str]]] = {}
         for t, kind, name in tl.events:
@@ -436,6 +516,7 @@ class HumanWorld:
         wrist = np.zeros((n_frames, 3))
         contact = np.zeros(n_frames, dtype=bool)
         positions = np.zeros((len(names), n_frames, 3))
+        poses = np.zeros((n_frames, self.layout.size))
         held: tuple[int, np.ndarray, Any] | None = None  # (body, offset from the wrist, orientation)
         grasp_frames: dict[str, int] = {}
         release_frames: dict[str, int] = {}
@@ -458,8 +539,7 @@ class HumanWorld:
                 contact[i] = held is not None
                 for k, name in enumerate(names):
                     positions[k, i] = c.getBasePositionAndOrientation(self.bodies[name])[0]
-                rgb, depth, raw = self.grabber.grab(links=True)
-                writer.put(i / fps, rgb, depth, cast(np.ndarray, raw))  # links=True always gives the mask
+                poses[i] = self.layout.capture(c)
             if s < total:
                 c.stepSimulation()
                 if held is not None:
@@ -468,7 +548,7 @@ class HumanWorld:
                     c.resetBasePositionAndOrientation(body, list(w_next + offset), orn)
                     c.resetBaseVelocity(body, list((w_next - w) / TIME_STEP_S), [0.0, 0.0, 0.0])
         labels = {o.name: o.label for o in demo.objects}
-        return {
+        truth = {
             "format": "viewil-truth",
             "version": 1,
             "task": demo.task,
@@ -489,3 +569,4 @@ class HumanWorld:
             "hand_offset_m": list(HAND_OFFSET_M),
             "frame": "robot base, metres; table top at z = 0",
         }
+        return truth, poses

@@ -8,7 +8,16 @@ The plugin draws only the bodies loaded after it: open it first.
 
 Measured on the 2-core development machine (Mesa llvmpipe), 640 x 480 without a segmentation mask: EGL ~32 ms a
 frame, tiny ~158 ms. The segmentation mask is a second render pass in EGL: +6 ms (40 -> 46 ms median, 640 x 480,
-``viewil demo record``'s move scene with 4 distractors, 2026-12-18), so frames skip it unless asked.
+``viewil demo record``'s move scene with 4 distractors, 2026-12-18), so frames skip it unless asked. About 25 ms of
+an EGL frame's CPU time does not depend on its size (64 x 48 costs 25-27 ms, 2026-12-21): by ``perf``, half of it is
+one 16-bit fill loop in llvmpipe, most likely clearing the renderer's shadow map (drawn whatever ``shadow`` says).
+
+The EGL plugin's first two frames. Its renderer draws shadows (from the light above) whether or not
+``getCameraImage(shadow=...)`` asks for them, but not in the first two frames a client renders: those come out
+without them (at 640 x 480, ~4000 pixels differ, by ~20 levels). From the third frame on a frame depends only on the
+bodies' poses, not on what was drawn before (checked on 90 frames in shuffled order, 2026-12-21). ``warm_up()`` draws
+and discards those two frames, so that the frames a caller keeps are alike however many clients draw them (the
+tiny renderer needs none: its first frame is like any other).
 
 Segmentation. ``grab(segmentation=True)`` gives each pixel's body unique id (-1: nothing); with ``links=True``
 pybullet's object-and-link encoding, ``body + ((link + 1) << 24)`` (link -1 is a body's base), which
@@ -17,9 +26,11 @@ pybullet's object-and-link encoding, ``body + ((link + 1) << 24)`` (link -1 is a
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import warnings
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Any, Literal
 
 import numpy as np
@@ -27,9 +38,20 @@ import numpy as np
 from view_core.errors import ConfigError
 from viewil_sim.camera import CameraRig, depth_from_zbuffer
 
-__all__ = ["EglUnavailableWarning", "FrameGrabber", "RendererChoice", "label_image", "open_renderer"]
+__all__ = [
+    "EGL_WARM_UP_FRAMES",
+    "EglUnavailableWarning",
+    "FrameGrabber",
+    "RendererChoice",
+    "label_image",
+    "open_renderer",
+]
 
 RendererChoice = Literal["auto", "egl", "tiny"]
+
+
+#: frames the EGL plugin draws differently from all later ones in a client (without shadows; module docstring)
+EGL_WARM_UP_FRAMES = 2
 
 
 class EglUnavailableWarning(RuntimeWarning):
@@ -70,7 +92,8 @@ def open_renderer(client: Any, choice: RendererChoice) -> tuple[str, int | None]
 class FrameGrabber:
     """Draws ``rig``'s view of ``client``'s world with the renderer ``open_renderer`` chose; ``close`` unloads it.
 
-    shadows: cast shadows (off by default: on llvmpipe they cost about a third more per frame).
+    shadows: ask for shadows (the tiny renderer's; off by default: they cost about a third more per frame there).
+    The EGL renderer draws them either way (module docstring).
     """
 
     client: Any
@@ -79,6 +102,7 @@ class FrameGrabber:
     shadows: bool = False
     kind: str = field(init=False, default="tiny")
     _plugin: int | None = field(init=False, default=None, repr=False)
+    _drawn: int = field(init=False, default=0, repr=False)
 
     def __post_init__(self) -> None:
         self.kind, self._plugin = open_renderer(self.client, self.choice)
@@ -108,10 +132,23 @@ class FrameGrabber:
             flags=flags,
             shadow=int(self.shadows),
         )
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(cam.height_px, cam.width_px, 4)[:, :, :3].copy()
+        self._drawn += 1
+        rgb = _rgb(np.asarray(rgba, dtype=np.uint8).reshape(cam.height_px, cam.width_px, 4))
         depth = depth_from_zbuffer(zbuf, cam.height_px, cam.width_px)
         ids = np.asarray(seg, dtype=np.int32).reshape(cam.height_px, cam.width_px) if segmentation else None
         return rgb, depth, ids
+
+    @property
+    def warm_up_frames(self) -> int:
+        """How many frames ``warm_up`` draws: the EGL plugin's first two differ from later ones (module docstring)."""
+        return EGL_WARM_UP_FRAMES if self.kind == "egl" else 0
+
+    def warm_up(self) -> None:
+        """Draw (with the segmentation pass) and discard the frames after which every frame depends only on the
+        poses: call once, before the first frame that is kept. Where that is done already, it draws nothing.
+        """
+        while self._drawn < self.warm_up_frames:
+            self.grab(links=True)
 
     def close(self) -> None:
         """Unload the EGL plugin (if loaded). Safe to call twice."""
@@ -129,6 +166,28 @@ def label_image(raw: np.ndarray, table: np.ndarray) -> np.ndarray:
     values = np.asarray(raw, dtype=np.int32)
     n_bodies = table.shape[1]
     flat = np.append(np.asarray(table, dtype=np.uint16).ravel(), np.uint16(0))  # the last entry: background
-    index = (values >> 24) * n_bodies + (values & 0xFFFFFF)
-    index[values < 0] = flat.size - 1
-    return flat[index]
+    index = values >> 24  # in place from here: a 640 x 480 mask in ~1.9 ms rather than ~2.4 (2026-12-21)
+    index *= n_bodies
+    index += values & 0xFFFFFF
+    np.copyto(index, flat.size - 1, where=values < 0)
+    return flat.take(index)
+
+
+@functools.cache
+def _cv2() -> ModuleType | None:
+    """OpenCV where it is installed (the ``vision`` extra), else None: only a faster copy depends on it."""
+    if importlib.util.find_spec("cv2") is None:
+        return None
+    import cv2
+
+    return cv2
+
+
+def _rgb(rgba: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 copy of an (H, W, 4) RGBA image: OpenCV drops the channel in ~0.04 ms at 640 x 480, numpy's
+    strided copy (without OpenCV) takes ~2.8 ms (2026-12-21); the same bytes either way.
+    """
+    cv2 = _cv2()
+    if cv2 is not None:
+        return np.asarray(cv2.cvtColor(np.ascontiguousarray(rgba), cv2.COLOR_RGBA2RGB))
+    return rgba[:, :, :3].copy()

@@ -219,10 +219,11 @@ class PandaWorld(Robot, Demonstrator, HumanDemoRecorder):
         (``viewil_sim.human``): a viewil-rgbd recording plus scene.json and truth.json in ``out_dir``.
 
         demo.renderer: "auto" (pybullet's EGL plugin, falling back to the tiny renderer with a warning), "egl" or
-        "tiny".
+        "tiny". demo.workers: processes that draw the frames (``viewil_sim.human.record_human``; the same files
+        whichever).
         """
         from viewil_sim.human import record_human
 
         if demo.renderer not in ("auto", "egl", "tiny"):
             raise ShapeError(f"record_human: renderer must be auto, egl or tiny; got {demo.renderer!r}")
-        return record_human(self.config, demo, out_dir=out_dir, workspace=self._workspace)
+        return record_human(self.config, demo, out_dir=out_dir, workspace=self._workspace, workers=demo.workers)

@@ -16,6 +16,14 @@ MediaPipe (>= 1.2) ships no model: download ``hand_landmarker.task`` from Google
 detection" page (``MODEL_PAGE``) and pass its path as ``model_path`` (default: ``hand_landmarker.task`` in the
 working folder). ``mediapipe`` is imported when a detector is created, never when this module is, so
 ``viewil plugins list`` and the rest of viewil work without it.
+
+The calls are mediapipe 1.5.0's (checked against the installed package): ``mediapipe.tasks.python.BaseOptions(
+model_asset_path=...)``, ``vision.HandLandmarkerOptions``, ``vision.RunningMode.IMAGE``,
+``vision.HandLandmarker.create_from_options`` and ``mp.Image(image_format=mp.ImageFormat.SRGB, data=...)``. A file
+MediaPipe cannot load (not a zip, a zip without the two ``.tflite`` models, a model that is not a valid
+flatbuffer) raises RuntimeError, ValueError or FileNotFoundError there; each becomes a ``ModelFileError`` naming
+the file. mediapipe 1.5.0 declares ``opencv-contrib-python``, which would replace viewil's
+``opencv-python-headless``: install it without its dependencies (``scripts/setup.sh``).
 """
 
 from __future__ import annotations
@@ -183,15 +191,18 @@ class MediaPipeHandDetector(HandDetector):
         height, width = image.shape[:2]
         frame = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=np.ascontiguousarray(image))
         result = self._landmarker.detect(frame)
-        best: tuple[float, Any] | None = None
+        best: tuple[float, np.ndarray] | None = None
         for landmarks, handedness in zip(result.hand_landmarks, result.handedness, strict=True):
-            score = float(max((c.score for c in handedness), default=0.0))
+            # MediaPipe's containers leave unset fields None: a hand without both coordinates of every landmark
+            # is skipped, a category without a score counts as 0
+            if any(lm.x is None or lm.y is None for lm in landmarks):
+                continue
+            score = max((float(c.score) for c in handedness if c.score is not None), default=0.0)
             if best is None or score > best[0]:
-                best = (score, landmarks)
+                best = (score, np.array([[lm.x, lm.y] for lm in landmarks], dtype=np.float64))
         if best is None:
             return None
-        xy = np.array([[lm.x, lm.y] for lm in best[1]], dtype=np.float64)
-        return detection_from_landmarks(xy, best[0], width, height, self.params.box_margin)
+        return detection_from_landmarks(best[1], best[0], width, height, self.params.box_margin)
 
     def close(self) -> None:
         """Free MediaPipe's graph; safe to call twice."""

@@ -58,7 +58,7 @@ def unrelated(path):
 def newer(path):
     results_db(path)
     con = sqlite3.connect(path)
-    con.execute("PRAGMA user_version = 3")
+    con.execute("PRAGMA user_version = 4")
     con.commit()
     con.close()
     return path
@@ -77,8 +77,8 @@ BAD = {
     "unrelated SQLite file": (unrelated, "not a viewil results database"),
     "empty file": (lambda p: (p.write_bytes(b""), p)[1], "not a viewil results database"),
     "not SQLite": (lambda p: (p.write_bytes(b"hello, not a database\n" * 50), p)[1], "file is not a database"),
-    "newer schema": (newer, "schema version 3; this viewil reads version 2 (it was written by a newer viewil"),
-    "older schema": (older, "schema version 1; this viewil reads version 2 (it was written by an older viewil"),
+    "newer schema": (newer, "schema version 4; this viewil reads versions 2 to 3 (it was written by a newer viewil"),
+    "older schema": (older, "schema version 1; this viewil reads versions 2 to 3 (it was written by an older viewil"),
 }
 
 

@@ -1,12 +1,24 @@
 import dataclasses
+import hashlib
 import sqlite3
 
 import pytest
 from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_trial
 
 from view_core.campaign import ResultStore, SerialBackend, TrialRecord, expand, parse_spec, run_campaign
-from view_core.campaign.rows import ArtifactRow, CampaignRow, RolloutRow, RunRow, TrialRow, column_names
+from view_core.campaign.rows import (
+    ArtifactRow,
+    CampaignRow,
+    GraspAgreementRow,
+    RolloutRow,
+    RunRow,
+    TrialRow,
+    column_names,
+)
+from view_core.campaign.store import ResultReader
+from view_core.campaign.store_schema import ROLLOUT_COLUMNS, ROLLOUT_COLUMNS_V2, SCHEMA_VERSION, migrate
 from view_core.errors import ConfigError
+from view_core.learn import RolloutRecord
 
 SPEC = """
 [campaign]
@@ -154,16 +166,20 @@ def test_campaign_row_and_run_metadata(tmp_path):
         assert store.counts(c.id) == {"main": {"done": 6, "failed": 0}}
 
 
-@pytest.mark.parametrize(("version", "who"), [(99, "a newer viewil"), (1, "an older viewil")])
+@pytest.mark.parametrize(("version", "who"), [(99, "a newer viewil"), (4, "a newer viewil"), (1, "an older viewil")])
 def test_a_database_of_another_schema_version_is_refused_naming_the_file(tmp_path, version, who):
     db = tmp_path / "old.db"
     con = sqlite3.connect(db)
     con.execute(f"PRAGMA user_version = {version}")
     con.close()
     before = db.read_bytes()
-    with pytest.raises(ConfigError, match=f"schema version {version}; this viewil reads version 2 .*{who}") as info:
+    match = f"schema version {version}; this viewil reads versions 2 to 3 .*{who}"
+    with pytest.raises(ConfigError, match=match) as info:
         ResultStore(db)
     assert info.value.source == str(db) and info.value.key == "db"
+    assert db.read_bytes() == before
+    with pytest.raises(ConfigError, match=match):
+        ResultReader(db)
     assert db.read_bytes() == before
 
 
@@ -187,3 +203,201 @@ def test_row_dataclasses_have_the_columns_of_their_tables(tmp_path):
         assert sum(t.rollouts for t in trials) == len(rollouts)
         with pytest.raises(dataclasses.FrozenInstanceError):
             trials[0].status = "failed"
+
+
+# schema 3: the camera observer's grasp signal beside the physics judge's ------------------------------------------
+def as_schema_2(db):
+    """The file as schema 2 wrote it: the rollouts table without the two columns schema 3 added, user_version 2."""
+    con = sqlite3.connect(db)
+    con.execute("ALTER TABLE rollouts DROP COLUMN occluded_rows")
+    con.execute("ALTER TABLE rollouts DROP COLUMN holding_physics")
+    con.execute("PRAGMA user_version = 2")
+    con.commit()
+    assert tuple(r[1] for r in con.execute("PRAGMA table_info(rollouts)")) == ROLLOUT_COLUMNS_V2
+    con.close()
+
+
+def user_version(db):
+    con = sqlite3.connect(db)
+    try:
+        return con.execute("PRAGMA user_version").fetchone()[0]
+    finally:
+        con.close()
+
+
+def identity(store):
+    """What must survive an upgrade: every trial's row, every campaign's spec digest, the rollouts but the new two."""
+    trials = [dataclasses.astuple(t) for t in store.trials()]
+    digests = [(c.name, c.spec_digest, c.spec_toml) for c in store.campaigns()]
+    rollouts = [dataclasses.astuple(r)[:-2] for r in store.rollouts()]
+    return trials, digests, rollouts
+
+
+def test_a_schema_2_database_is_read_as_it_is_and_upgraded_by_the_writer_keeping_its_hashes(tmp_path):
+    db = tmp_path / "r.db"
+    run_campaign(spec(), backend=backend(), db_path=db)
+    with ResultStore(db) as store:
+        before = identity(store)
+        hashes = {t.key: (t.config_hash, t.seed) for t in store.trials()}
+    as_schema_2(db)
+    file_bytes = hashlib.sha256(db.read_bytes()).hexdigest()
+
+    with ResultReader(db) as reader:  # read-only: the old file stays as it is
+        assert identity(reader) == before
+        assert {(r.holding_physics, r.occluded_rows) for r in reader.rollouts()} == {(None, None)}
+        (row,) = reader.grasp_agreement()
+        assert row.rollouts == len(before[2]) and row.with_vision == 0 and row.agreement is None
+    assert hashlib.sha256(db.read_bytes()).hexdigest() == file_bytes and user_version(db) == 2
+
+    with ResultStore(db) as store:
+        assert store.upgraded_from == 2
+        assert identity(store) == before
+        assert {t.key: (t.config_hash, t.seed) for t in store.trials()} == hashes
+        assert {(r.holding_physics, r.occluded_rows) for r in store.rollouts()} == {(None, None)}  # not recorded
+    assert user_version(db) == SCHEMA_VERSION == 3
+    con = sqlite3.connect(db)
+    assert tuple(r[1] for r in con.execute("PRAGMA table_info(rollouts)")) == ROLLOUT_COLUMNS
+    con.close()
+    with ResultStore(db) as store:
+        assert store.upgraded_from is None and store.integrity_check() == "ok"
+
+    # the stored hashes still match: resuming skips every trial, growing the campaign writes the new ones
+    again = run_campaign(spec(), backend=backend(), db_path=db)
+    assert (again.done, again.skipped) == (0, 6)
+    grown = run_campaign(spec(trials=4), backend=backend(), db_path=db, extend=True)
+    assert (grown.done, grown.skipped) == (2, 6)
+    with ResultStore(db) as store:
+        old = {r.key for r in store.rollouts() if r.occluded_rows is None}
+        new = [r for r in store.rollouts() if r.occluded_rows is not None]
+        assert old == set(hashes) and new and {(r.holding_physics, r.occluded_rows) for r in new} == {(None, 0)}
+
+
+def test_a_schema_2_file_that_is_not_one_is_refused_and_left_at_version_2(tmp_path):
+    db = tmp_path / "r.db"
+    run_campaign(spec(), backend=backend(), db_path=db)
+    as_schema_2(db)
+    con = sqlite3.connect(db)
+    con.execute("ALTER TABLE rollouts DROP COLUMN wall_s")
+    con.commit()
+    con.close()
+    with pytest.raises(ConfigError, match="not a viewil results database of schema 2 .table rollouts has columns"):
+        ResultStore(db)
+    assert user_version(db) == 2
+    con = sqlite3.connect(db)
+    assert "holding_physics" not in {r[1] for r in con.execute("PRAGMA table_info(rollouts)")}
+    con.close()
+
+
+def test_an_upgrade_another_writer_made_meanwhile_is_not_made_twice(tmp_path):
+    db = tmp_path / "r.db"
+    run_campaign(spec(), backend=backend(), db_path=db)
+    as_schema_2(db)
+    late = sqlite3.connect(db, isolation_level=None)  # opened while the file was at version 2
+    with ResultStore(db) as store:
+        assert store.upgraded_from == 2
+    assert migrate(db, late) is None  # the version is read again inside its transaction
+    late.close()
+    assert user_version(db) == 3
+
+
+def vision_log(signals):
+    """Rollout records from (holding_grasp, holding_physics, occluded_rows) triples."""
+    return [
+        RolloutRecord(
+            index=i,
+            subtask=0,
+            phase="grasp",
+            rewards=[-1.0, -0.5],
+            score=-0.5,
+            positions_m=[[0.5, 0.0, 0.2], [0.5, 0.1, 0.2]],
+            holding_grasp=vision,
+            physics_success=False,
+            object_lost=False,
+            sim_steps=10,
+            wall_s=0.01,
+            holding_physics=physics,
+            occluded_rows=occluded,
+        )
+        for i, (vision, physics, occluded) in enumerate(signals)
+    ]
+
+
+def with_log(trial, log):
+    rec = record(trial)
+    result = dataclasses.replace(rec.result, log=log, rollouts=len(log))
+    return dataclasses.replace(rec, result=result)
+
+
+def test_the_vision_and_physics_signals_round_trip(tmp_path):
+    s = spec()
+    trial = expand(s)[0]
+    signals = [(True, True, 0), (True, False, 2), (False, True, 1), (False, False, 0), (True, None, 0)]
+    with ResultStore(tmp_path / "r.db") as store:
+        cid = store.ensure_campaign(s, expected={"main": 6})
+        assert store.write_trial(cid, None, trial, with_log(trial, vision_log(signals)), label="v")
+        rows = store.rollouts(cid)
+    assert [(r.holding_grasp, r.holding_physics, r.occluded_rows) for r in rows] == [
+        (int(v), None if p is None else int(p), o) for v, p, o in signals
+    ]
+    with ResultReader(tmp_path / "r.db") as reader:
+        assert reader.rollouts(cid) == rows
+
+
+TWO_VARIANTS = """
+[campaign]
+name = "vision"
+seed = 5
+trials = 2
+
+[axes]
+task = ["pick", "push"]
+
+[variants.state]
+explorer = "view"
+
+[variants.camera]
+explorer = "viewil"
+"""
+
+
+def test_grasp_agreement_counts_per_variant_and_task(tmp_path):
+    s = parse_spec(TWO_VARIANTS)
+    # camera: pick trials agree twice, vision-only once; push trials physics-only once, agree once; occlusions
+    camera = {
+        "pick": [(True, True, 0), (False, False, 3), (True, False, 1)],
+        "push": [(False, True, 0), (True, True, 2)],
+    }
+    with ResultStore(tmp_path / "r.db") as store:
+        cid = store.ensure_campaign(s, expected={"main": 8})
+        for trial in expand(s):
+            if trial.variant == "camera":
+                log = vision_log(camera[trial.config.task])
+            else:
+                log = vision_log([(True, None, 0), (False, None, 0)])  # the state observer: no vision signal
+            assert store.write_trial(cid, None, trial, with_log(trial, log), label=trial.variant)
+        per_variant = {r.variant: r for r in store.grasp_agreement(cid)}
+        per_task = {(r.variant, r.task): r for r in store.grasp_agreement(cid, by_task=True)}
+        assert store.grasp_agreement(cid, stage="train") == []
+    cam = per_variant["camera"]
+    # two trials per task: every count doubles
+    assert cam == GraspAgreementRow(
+        campaign="vision",
+        stage="main",
+        variant="camera",
+        task=None,
+        rollouts=10,
+        with_vision=10,
+        agree=6,
+        vision_only=2,
+        physics_only=2,
+        occluded_rows=12,
+        occluded_rollouts=6,
+    )
+    assert cam.disagree == 4 and cam.agreement == pytest.approx(0.6)
+    state = per_variant["state"]
+    assert (state.rollouts, state.with_vision, state.agree, state.disagree, state.occluded_rows) == (8, 0, 0, 0, 0)
+    assert state.agreement is None
+    pick, push = per_task[("camera", "pick")], per_task[("camera", "push")]
+    assert (pick.rollouts, pick.agree, pick.vision_only, pick.physics_only, pick.occluded_rows) == (6, 4, 2, 0, 8)
+    assert (push.rollouts, push.agree, push.vision_only, push.physics_only, push.occluded_rows) == (4, 2, 0, 2, 4)
+    assert set(per_task) == {(v, t) for v in ("camera", "state") for t in ("pick", "push")}

@@ -1,109 +1,87 @@
-"""RealSense import on real recordings: written by librealsense's own recorder from a ``software_device`` (no camera),
-played back, aligned and hole-filled by librealsense, and checked against the geometry the test put in them.
+"""RealSense import on real recordings: written by librealsense's own recorder from a ``software_device`` (no camera,
+``realsense_recordings``), or the ``.bag`` pyrealsense2 2.55.1 wrote, played back, aligned and hole-filled by
+librealsense, and checked against the geometry the recording holds. Every frame must come through: the counts are
+exact.
 
-pyrealsense2 is an optional extra (``viewil[realsense]``, with the system's libusb-1.0); without it these tests
-are skipped, and the skip says so.
+pyrealsense2 is an optional extra (``viewil[realsense]``, with the system's libusb-1.0); without it the tests that
+read recordings are skipped, and the skip says so. The depth/colour pairing (``FramePairer``) is tested without it.
 """
 
 from __future__ import annotations
 
-import time
+import warnings
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from realsense_recordings import (
+    BAG_2551,
+    BASELINE_M,
+    COLOR_F,
+    COLOR_H,
+    COLOR_W,
+    DEPTH_F,
+    DEPTH_H,
+    DEPTH_W,
+    NEAR,
+    NEAR_M,
+    PERIOD_MS,
+    color_of,
+    write_recording,
+)
 from viewil_capture.common import CaptureWarning
-from viewil_capture.realsense import color_to_rgb, import_realsense
+from viewil_capture.realsense import FramePairer, color_to_rgb, import_realsense
 
-from view_core.errors import RecordingError
-from view_core.recording import open_recording
+from view_core.errors import ConfigError, RecordingError
+from view_core.recording import Frame, open_recording
 
-rs = pytest.importorskip("pyrealsense2", reason="pyrealsense2 (viewil[realsense]) and libusb-1.0 are not installed")
-
-DEPTH_W, DEPTH_H, DEPTH_F = 64, 48, 50.0
-COLOR_W, COLOR_H, COLOR_F = 80, 60, 62.0
-BASELINE_M = 0.02  # depth camera to colour camera, along x
-PLANE_M, NEAR_M = 1.0, 0.5
-NEAR = (slice(18, 30), slice(20, 32))  # depth rows, columns of the near square
-HOLE = (slice(6, 9), slice(50, 53))  # depth pixels with no reading, on the plane
-PERIOD_MS = 33.0
-
-
-def intrinsics(w: int, h: int, f: float) -> object:
-    i = rs.intrinsics()
-    i.width, i.height, i.fx, i.fy, i.ppx, i.ppy = w, h, f, f, w / 2 - 0.5, h / 2 - 0.5
-    i.model, i.coeffs = rs.distortion.none, [0.0] * 5
-    return i
-
-
-def color_of(i: int) -> tuple[int, int, int]:
-    return (10 * i % 256, 100, 200 - i)
-
-
-def write_recording(path, n_frames: int) -> None:
-    """A .db3 of ``n_frames`` depth + colour frames, through librealsense's recorder."""
-    dev = rs.software_device()
-    ds, cs = dev.add_sensor("Depth"), dev.add_sensor("Color")
-    vs = rs.video_stream()
-    vs.type, vs.index, vs.uid, vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = (
-        rs.stream.depth,
-        0,
-        0,
-        DEPTH_W,
-        DEPTH_H,
-        30,
-        2,
-        rs.format.z16,
-    )
-    vs.intrinsics = intrinsics(DEPTH_W, DEPTH_H, DEPTH_F)
-    dp = ds.add_video_stream(vs)
-    cv = rs.video_stream()
-    cv.type, cv.index, cv.uid, cv.width, cv.height, cv.fps, cv.bpp, cv.fmt = (
-        rs.stream.color,
-        0,
-        1,
-        COLOR_W,
-        COLOR_H,
-        30,
-        3,
-        rs.format.rgb8,
-    )
-    cv.intrinsics = intrinsics(COLOR_W, COLOR_H, COLOR_F)
-    cp = cs.add_video_stream(cv)
-    ds.add_read_only_option(rs.option.depth_units, 0.001)
-    ext = rs.extrinsics()
-    ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [BASELINE_M, 0.0, 0.0]
-    dp.register_extrinsics_to(cp, ext)
-    dev.create_matcher(rs.matchers.default)
-    recorder = rs.recorder(str(path), dev)
-    queue = rs.frame_queue(4 * n_frames)
-    ds.open(dp)
-    cs.open(cp)
-    ds.start(queue)
-    cs.start(queue)
-    for i in range(n_frames):
-        depth = np.full((DEPTH_H, DEPTH_W), int(PLANE_M * 1000) + i, np.uint16)
-        depth[NEAR] = int(NEAR_M * 1000)
-        depth[HOLE] = 0
-        color = np.zeros((COLOR_H, COLOR_W, 3), np.uint8)
-        color[:] = color_of(i)
-        for sensor, profile, pixels, bpp in ((ds, dp, depth, 2), (cs, cp, color, 3)):
-            f = rs.software_video_frame()
-            f.pixels, f.bpp, f.stride = pixels, bpp, pixels.shape[1] * bpp
-            f.timestamp, f.domain, f.frame_number = i * PERIOD_MS, rs.timestamp_domain.hardware_clock, i
-            f.profile = profile.as_video_stream_profile()
-            sensor.on_video_frame(f)
-        time.sleep(0.005)  # a camera's frames arrive spread in time; the recorder stamps their arrival
-    for s in (ds, cs):
-        s.stop()
-        s.close()
-    del recorder  # closing the recorder writes the file
+NEEDS_RS = "pyrealsense2 (viewil[realsense]) and libusb-1.0 are not installed: pip install 'viewil[realsense]'"
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
+def rs() -> Any:
+    return pytest.importorskip("pyrealsense2", reason=NEEDS_RS)
+
+
+@pytest.fixture(scope="module")
+def recording(rs, tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("rs") / "scene.db3"
     write_recording(path, 12)
     return path
+
+
+@pytest.fixture(scope="module")
+def bag(rs) -> Path:
+    assert BAG_2551.is_file(), f"the test recording {BAG_2551} is missing"
+    return BAG_2551
+
+
+def source_index(frame: Frame) -> int:
+    """Which source frame this is: its colour encodes it."""
+    i = int(frame.rgb[0, 0, 0]) // 10
+    assert tuple(frame.rgb[5, 5]) == color_of(i)
+    return i
+
+
+def check_geometry(frame: Frame, i: int) -> None:
+    """Depth aligned to colour and the hole filled, as the recording's geometry says (``realsense_recordings``)."""
+    d = frame.depth_m
+    # the near square, projected into the colour camera: u_c = f_c (x + b) / z + c_c (viewil pixel edges)
+    cols = np.arange(NEAR[1].start, NEAR[1].stop) + 0.5
+    x = (cols - DEPTH_W / 2) / DEPTH_F * NEAR_M
+    u = COLOR_F * (x + BASELINE_M) / NEAR_M + COLOR_W / 2
+    rows = np.arange(NEAR[0].start, NEAR[0].stop) + 0.5
+    v = COLOR_F * (rows - DEPTH_H / 2) / DEPTH_F + COLOR_H / 2
+    inner = (slice(int(v[0]) + 1, int(v[-1]) - 1), slice(int(u[0]) + 1, int(u[-1]) - 1))
+    assert np.all(d[inner] == pytest.approx(NEAR_M)), i
+    plane = (1000 + i) / 1000
+    # the plane, where the depth camera sees it, away from the near square's edges
+    assert d[2, 60] == pytest.approx(plane) and d[50, 5] == pytest.approx(plane)
+    # the hole (depth pixels 50-52, rows 6-8 -> colour about u 66, v 7) is filled from the plane around it
+    hole_u = int(COLOR_F * ((51.5 - DEPTH_W / 2) / DEPTH_F * plane + BASELINE_M) / plane + COLOR_W / 2)
+    hole_v = int(COLOR_F * (7.5 - DEPTH_H / 2) / DEPTH_F + COLOR_H / 2)
+    assert d[hole_v, hole_u] == pytest.approx(plane)
 
 
 def test_import_aligns_depth_to_colour_and_fills_holes(recording, tmp_path):
@@ -114,29 +92,48 @@ def test_import_aligns_depth_to_colour_and_fills_holes(recording, tmp_path):
     # the colour stream's intrinsics, moved to viewil's pixel centres (+0.5)
     assert (rec.camera.fx_px, rec.camera.cx_px, rec.camera.cy_px) == (COLOR_F, COLOR_W / 2, COLOR_H / 2)
     assert rec.depth_scale_m == pytest.approx(0.001)
-    assert len(rec) == summary.n_frames and len(rec) >= 12 - summary.dropped and len(rec) >= 10
+    assert (summary.n_frames, summary.dropped, summary.notes) == (12, 0, ())
+    assert [source_index(rec.frame(k)) for k in range(len(rec))] == list(range(12))
     for k in range(len(rec)):
         frame = rec.frame(k)
-        # which source frame this is: the colour encodes it, and the plane's depth (1000 + i mm) must agree
-        i = int(frame.rgb[0, 0, 0]) // 10
-        assert tuple(frame.rgb[5, 5]) == color_of(i)
-        assert frame.time_s == pytest.approx((i - int(rec.frame(0).rgb[0, 0, 0]) // 10) * PERIOD_MS / 1000, abs=1e-6)
-        d = frame.depth_m
-        # the near square, projected into the colour camera: u_c = f_c (x + b) / z + c_c (viewil pixel edges)
-        cols = np.arange(NEAR[1].start, NEAR[1].stop) + 0.5
-        x = (cols - DEPTH_W / 2) / DEPTH_F * NEAR_M
-        u = COLOR_F * (x + BASELINE_M) / NEAR_M + COLOR_W / 2
-        rows = np.arange(NEAR[0].start, NEAR[0].stop) + 0.5
-        v = COLOR_F * (rows - DEPTH_H / 2) / DEPTH_F + COLOR_H / 2
-        inner = (slice(int(v[0]) + 1, int(v[-1]) - 1), slice(int(u[0]) + 1, int(u[-1]) - 1))
-        assert np.all(d[inner] == pytest.approx(NEAR_M)), k
-        plane = (1000 + i) / 1000
-        # the plane, where the depth camera sees it, away from the near square's edges
-        assert d[2, 60] == pytest.approx(plane) and d[50, 5] == pytest.approx(plane)
-        # the hole (depth pixels 50-52, rows 6-8 -> colour about u 66, v 7) is filled from the plane around it
-        hole_u = int(COLOR_F * ((51.5 - DEPTH_W / 2) / DEPTH_F * plane + BASELINE_M) / plane + COLOR_W / 2)
-        hole_v = int(COLOR_F * (7.5 - DEPTH_H / 2) / DEPTH_F + COLOR_H / 2)
-        assert d[hole_v, hole_u] == pytest.approx(plane)
+        assert frame.time_s == pytest.approx(k * PERIOD_MS / 1000, abs=1e-6)
+        check_geometry(frame, k)
+    assert rec.provenance["dropped"] == {"no_depth": 0, "repeated": 0, "missing_numbers": 0}
+    assert rec.provenance["unpaired_depth"] == 0
+
+
+def test_a_bag_written_by_pyrealsense2_2_55_imports_every_frame(bag, tmp_path):
+    # the pipeline this importer used before delivered 9 of these 10 frames, the first one never
+    for run in range(5):  # the sensors' start order once lost the first colour frames in 1 import of 3
+        out = tmp_path / f"out{run}"
+        summary = import_realsense(bag, out, base_from_camera=np.eye(4))
+        rec = open_recording(out)
+        assert (summary.n_frames, summary.dropped, len(rec)) == (10, 0, 10), run
+        assert [source_index(rec.frame(k)) for k in range(10)] == list(range(10)), run
+    for k in range(10):
+        frame = rec.frame(k)
+        assert frame.time_s == pytest.approx(k * PERIOD_MS / 1000, abs=1e-6)
+        check_geometry(frame, k)
+    assert rec.provenance["pyrealsense2"] and rec.provenance["playback"].startswith("sensor-level")
+
+
+def test_frames_left_out_of_a_recording_are_counted(rs, tmp_path):
+    src = tmp_path / "gaps.db3"
+    write_recording(src, 12, skip_depth={5}, skip_color={8})
+    with pytest.warns(CaptureWarning) as caught:
+        summary = import_realsense(src, tmp_path / "out", base_from_camera=np.eye(4))
+    rec = open_recording(tmp_path / "out")
+    # colour 5 has no depth within half a frame period, colour 8 never came (its depth is left unpaired)
+    assert [source_index(rec.frame(k)) for k in range(len(rec))] == [0, 1, 2, 3, 4, 6, 7, 9, 10, 11]
+    assert (summary.n_frames, summary.dropped) == (10, 2)
+    assert rec.provenance["dropped"] == {"no_depth": 1, "repeated": 0, "missing_numbers": 1}
+    assert rec.provenance["unpaired_depth"] == 1
+    assert rec.provenance["pairing"]["max_dt_ms"] == pytest.approx(500 / 30)
+    message = "; ".join(str(w.message) for w in caught)
+    assert "1 colour frames with no depth frame within 16.6667 ms" in message
+    assert "1 colour frame numbers missing" in message and "1 depth frames paired with no colour frame" in message
+    for k in range(len(rec)):
+        check_geometry(rec.frame(k), source_index(rec.frame(k)))
 
 
 def test_without_hole_filling_the_hole_stays_a_hole(recording, tmp_path):
@@ -151,18 +148,16 @@ def test_without_hole_filling_the_hole_stays_a_hole(recording, tmp_path):
 def test_given_extrinsics_are_stored_without_warning(recording, tmp_path):
     T = np.eye(4)
     T[:3, 3] = (0.5, -0.2, 0.8)
-    import warnings
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         summary = import_realsense(recording, tmp_path / "out", base_from_camera=T)
-    assert not [w for w in caught if "identity" in str(w.message)]
+    assert not caught
     np.testing.assert_allclose(open_recording(tmp_path / "out").camera.world_from_camera, T)
     prov = open_recording(tmp_path / "out").provenance
-    assert prov["importer"] == "viewil_capture.realsense" and prov["dropped"]["incomplete"] <= summary.dropped
+    assert prov["importer"] == "viewil_capture.realsense" and summary.dropped == 0
 
 
-def test_bad_inputs_name_the_file(tmp_path):
+def test_bad_inputs_name_the_file(rs, tmp_path):
     with pytest.raises(RecordingError, match=r"scene.mp4: expected a RealSense recording"):
         import_realsense(tmp_path / "scene.mp4", tmp_path / "out")
     with pytest.raises(RecordingError, match="no such file"):
@@ -171,6 +166,8 @@ def test_bad_inputs_name_the_file(tmp_path):
     junk.write_bytes(b"not a bag" * 10)
     with pytest.raises(RecordingError, match=r"junk.db3: pyrealsense2 .* cannot play it back"):
         import_realsense(junk, tmp_path / "out")
+    with pytest.raises(ConfigError, match="max_dt_ms"):
+        import_realsense(junk, tmp_path / "out", max_dt_ms=-1.0)
 
 
 def test_color_formats_convert_to_rgb():
@@ -185,3 +182,51 @@ def test_color_formats_convert_to_rgb():
     assert out.shape == (2, 4, 3) and np.all(np.abs(out.astype(int) - 128) <= 2)
     with pytest.raises(ValueError, match="not supported"):
         color_to_rgb("raw16", rgb.ravel(), width_px=3, height_px=2)
+
+
+# pairing depth with colour by time (no pyrealsense2 needed) ----------------------------------------------------------
+def pair_all(pairer: FramePairer, arrivals: list[tuple[str, float]]) -> list[tuple[float, float | None]]:
+    """Feed (stream, t_ms) arrivals (the frame is its own time) -> (colour t, paired depth t or None), in order."""
+    out = []
+    for stream, t in arrivals:
+        out += pairer.add_depth(t, t) if stream == "d" else pairer.add_color(t, t)
+    out += pairer.finish()
+    return [(p.t_ms, p.depth) for p in out]
+
+
+def test_each_colour_frame_takes_the_nearest_depth_frame_whatever_the_arrival_order():
+    depth_first = [(s, t) for t in (0.0, 33.0, 66.0) for s in ("d", "c")]
+    colour_first = [(s, t) for t in (0.0, 33.0, 66.0) for s in ("c", "d")]
+    for arrivals in (depth_first, colour_first):
+        pairer = FramePairer(16.5)
+        assert pair_all(pairer, arrivals) == [(0.0, 0.0), (33.0, 33.0), (66.0, 66.0)]
+        assert pairer.unpaired_depth == 0
+    # depth 2 ms late, colour arriving before its depth frame: still the nearest one
+    pairer = FramePairer(16.5)
+    arrivals = [("c", 0.0), ("d", 2.0), ("c", 33.0), ("d", 35.0), ("c", 66.0), ("d", 68.0)]
+    assert pair_all(pairer, arrivals) == [(0.0, 2.0), (33.0, 35.0), (66.0, 68.0)]
+
+
+def test_a_colour_frame_without_depth_close_enough_is_unpaired_and_stray_depth_frames_are_counted():
+    pairer = FramePairer(16.5)
+    arrivals = [("d", 0.0), ("c", 0.0), ("c", 33.0), ("d", 66.0), ("c", 66.0), ("d", 99.0), ("d", 132.0)]
+    assert pair_all(pairer, arrivals) == [(0.0, 0.0), (33.0, None), (66.0, 66.0)]
+    assert pairer.unpaired_depth == 2  # 99 and 132 ms: no colour frame took them
+    # a depth stream twice as fast: every other depth frame is left, one-to-one
+    pairer = FramePairer(8.0)
+    arrivals = [("d", t) for t in (0.0, 16.5, 33.0, 49.5, 66.0)] + [("c", t) for t in (0.0, 33.0, 66.0)]
+    assert pair_all(pairer, arrivals) == [(0.0, 0.0), (33.0, 33.0), (66.0, 66.0)]
+    assert pairer.unpaired_depth == 2
+
+
+def test_the_pairer_holds_a_bounded_number_of_frames():
+    pairer = FramePairer(16.5, max_pending=3)
+    for k in range(10):  # a depth stream with no colour frame yet
+        pairer.add_depth(k * 33.0, k)
+    assert len(pairer._depths) == 3 and pairer.unpaired_depth == 7
+    decided = []
+    for k in range(10):  # a colour stream whose depth frames stopped long ago
+        decided += pairer.add_color(1000.0 + k * 33.0, k)
+    assert len(pairer._colors) <= 3 and all(p.depth is None for p in decided) and len(decided) >= 7
+    with pytest.raises(ConfigError, match="max_dt_ms"):
+        FramePairer(float("nan"))

@@ -45,9 +45,14 @@ def test_plugin_passes_its_checker(registry, family, name):
     if NEEDS_ASSETS.get((family, name), lambda: True)():
         assert report.ok, report.summary()
         return
-    # without its package the plugin loads, and building it is skipped with what to install; nothing else runs.
-    # (With the package but no model file, building fails, naming the file: a user's setting to fix.)
-    assert report.ok, report.summary()
     construct = [r for r in report.results if r.rule == "construct"]
-    assert len(construct) == 1 and construct[0].skipped and "pip install 'viewil[mediapipe]'" in construct[0].reason
-    assert [r.rule for r in report.results] == ["load", "construct"]
+    assert [r.rule for r in report.results] == ["load", "construct"], report.summary()
+    if importlib.util.find_spec("mediapipe") is None:
+        # without its package the plugin loads, and building it is skipped with what to install; nothing else runs
+        assert report.ok, report.summary()
+        assert construct[0].skipped and "pip install 'viewil[mediapipe]'" in construct[0].reason
+    else:
+        # with the package but no model file (none can be downloaded here), building fails naming the file and
+        # where to get one: a user's setting to fix
+        assert not construct[0].passed and not construct[0].skipped, report.summary()
+        assert "hand_landmarker.task" in construct[0].reason and "no such file" in construct[0].reason

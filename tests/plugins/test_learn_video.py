@@ -79,3 +79,26 @@ def test_learn_video_reads_the_task_from_the_recording(recording, capsys):
     assert summary["task"] == "pick" and summary["success"]
     assert main(["learn", "--video", str(recording), "--task", "push"]) == 2
     assert "the recording shows the task 'pick'" in capsys.readouterr().err
+
+
+def test_learn_video_with_the_pixel_reward_learns_from_the_robots_camera(recording, capsys, monkeypatch):
+    import view_core.learn as learn
+
+    configs: list[LearnConfig] = []
+    real = learn.run_trial
+
+    def recorded(config: LearnConfig, seed: int, **kw):
+        configs.append(config)
+        return real(config, seed, **kw)
+
+    monkeypatch.setattr(learn, "run_trial", recorded)
+    # the spelling; from a recording alone the pixel reward is the robot camera's (no simulator state)
+    assert main(["learn", "--video", str(recording), "--reward", "pixels", "--json", "--quiet"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["success"]
+    assert (configs[-1].observer, configs[-1].reward_unit) == ("camera", "px")
+    # the 3-D reward stays on the state unless the camera is asked for
+    assert main(["learn", "--video", str(recording), "--reward", "m", "--observer", "camera", "--quiet"]) == 0
+    assert (configs[-1].observer, configs[-1].reward_unit) == ("camera", "m")
+    assert main(["learn", "--video", str(recording), "--quiet"]) == 0
+    assert (configs[-1].observer, configs[-1].reward_unit) == ("state", "m")

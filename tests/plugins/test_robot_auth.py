@@ -1,5 +1,5 @@
-"""Authentication and access control over real zenoh on loopback: mutual TLS and user/password, each with the
-host's ``[access]`` policy (operator commands, observer reads).
+"""Authentication and access control over real zenoh on loopback: mutual TLS and user/password, each alone and both
+together, with the host's ``[access]`` policy (operator commands, observer reads).
 
 Every host's backend records the commands it is given, so "nothing moved" is checked where it matters: the backend
 never saw the plan. Credentials come from ``viewil_robot.certs`` (a second, unrelated CA for the wrong-CA case).
@@ -220,6 +220,65 @@ def test_password_refused_without_the_right_password(pw_host, creds, tmp_path, u
     before = list(pw_host[1].commands)
     assert_unreachable(pw_client(tmp_path, pw_host[2], user, secret))
     assert pw_host[1].commands == before
+
+
+# mutual TLS and user / password together ---
+@pytest.fixture(scope="module")
+def both_host(creds) -> Iterator[tuple[RobotHost, RecordingSim, int]]:
+    """A host that asks for both: a certificate from its CA and a password from its dictionary."""
+    port = free_port()
+    tls = TlsSettings(
+        root_ca_certificate=str(creds / "ca.pem"),
+        listen_certificate=str(creds / "host.pem"),
+        listen_private_key=str(creds / "host-key.pem"),
+    )
+    auth = UserPasswordSettings(dictionary_file=str(creds / "credentials.txt"))
+    host, backend = _host(ZenohSettings(listen=(f"tls/127.0.0.1:{port}",), tls=tls, auth=auth), ACCESS)
+    with host:
+        yield host, backend, port
+
+
+def both_client(
+    tmp_path: Path, port: int, ca: Path, cert: tuple[Path, str] | None, user: str, secret: str
+) -> ZenohRobot:
+    """A client with a certificate (``cert``: folder and identity; None: none) and a user / password."""
+    robot = tls_client(tmp_path, port, ca, cert)
+    path = Path(str(robot.params.robot_config))
+    path.write_text(path.read_text() + f'[zenoh.auth]\nuser = "{user}"\npassword = "{secret}"\n')
+    return ZenohRobot(robot_config=str(path))
+
+
+def test_both_operator_with_the_right_certificate_and_password_commands_the_arm(both_host, creds, tmp_path):
+    _, backend, port = both_host
+    before = len(backend.commands)
+    with both_client(tmp_path, port, creds, (creds, "operator"), "operator", password(creds, "operator")) as robot:
+        assert robot.config.zenoh.auth is not None and robot.config.zenoh.tls is not None
+        robot.reset(seed=0)
+        assert robot.execute(PLAN).ee_positions_m.shape == (1, 3)
+    assert backend.commands[before:] == ["reset", "execute"]
+
+
+def test_both_observer_reads_but_cannot_command(both_host, creds, tmp_path):
+    robot = both_client(tmp_path, both_host[2], creds, (creds, "observer"), "observer", password(creds, "observer"))
+    assert_observer_denied(robot, both_host[1])
+
+
+@pytest.mark.parametrize(
+    "case", ["wrong-password", "other-ca-certificate", "no-certificate", "operator-certificate-observer-password"]
+)
+def test_both_refused_unless_certificate_and_password_are_right(both_host, creds, other_ca, tmp_path, case):
+    _, backend, port = both_host
+    right = password(creds, "operator")
+    cert, user, secret = {
+        "wrong-password": ((creds, "operator"), "operator", "not-the-password"),
+        "other-ca-certificate": ((other_ca, "operator"), "operator", right),
+        "no-certificate": (None, "operator", right),
+        # each half is valid, but no identity has both: the policy matches a peer on both, so it may do nothing
+        "operator-certificate-observer-password": ((creds, "operator"), "observer", password(creds, "observer")),
+    }[case]
+    before = list(backend.commands)
+    assert_unreachable(both_client(tmp_path, port, creds, cert, user, secret))
+    assert backend.commands == before
 
 
 # configuration ---

@@ -37,7 +37,7 @@ from viewil_robot import (
 )
 from viewil_robot.cli import add_parser
 from viewil_robot.config import HostConfig, ZenohSettings
-from viewil_robot.fuzz import hostile_requests
+from viewil_robot.fuzz import fuzz_host
 from viewil_robot.host import make_backend
 from viewil_robot.limits import Zone
 from viewil_robot.transport import key, open_session
@@ -287,24 +287,41 @@ class RecordingSim(SimBackend):
         return super().execute(plan, **kwargs)
 
 
-def test_two_thousand_hostile_requests_each_get_an_error_and_nothing_moves():
+def test_two_thousand_hostile_requests_each_get_their_reply_and_only_legitimate_plans_move():
     port = free_port()
     base = host_config(port)
-    cfg = base.model_copy(update={"limits": base.limits.model_copy(update={"forbidden_zones": (POST,)})})
+    cfg = base.model_copy(
+        update={
+            "limits": base.limits.model_copy(update={"forbidden_zones": (POST,)}),
+            # paced like a real arm, so that the fuzzer's stops land while its legitimate motions move
+            "backend": base.backend.model_copy(update={"pace_real_time": True}),
+        }
+    )
     backend = RecordingSim(cfg.backend)
-    with RobotHost(cfg, backend=backend):
+    with RobotHost(cfg, backend=backend) as h:
         s = open_session(ZenohSettings(connect=(endpoint(port),)))
         try:
-            wrong = [
-                (h.family, msg)
-                for h in hostile_requests(cfg.limits, seed=1, n=2000)
-                if not (isinstance(msg := ask(s, h.kind, h.payload), wire.ErrorReply) and msg.code == h.expect)
-            ]
-            assert wrong == []
-            assert isinstance(ask(s, "state", wire.pack("state")), wire.StateReply)  # still serving
+            report = fuzz_host(
+                s, "sim", cfg.limits, seed=1, n=2000, motion_plan=LONG_PLAN, home_m=h._home_m, moving_every=500
+            )
         finally:
             s.close()
-    assert backend.plans == []
+    assert report.examples == [] and report.ok, report.as_dict()
+    # four motion episodes: busy refusals, hostile stops that stop nothing, then a stop that finds the motion
+    assert report.motions == 4 and report.stopped_motions == 4
+    for family in (
+        "hostile-stop",
+        "idle-stop",
+        "hostile-stop-while-moving",
+        "second-execute-while-moving",
+        "second-home-while-moving",
+    ):
+        assert report.families[family] > 0, family
+    assert report.sent >= 2000 and report.as_expected == report.sent
+    # the only plans that reached the arm are the legitimate ones
+    assert len(backend.plans) == 4 and all(
+        p.positions_m.tobytes() == LONG_PLAN.positions_m.tobytes() for p in backend.plans
+    )
 
 
 # one command at a time, and faults ---

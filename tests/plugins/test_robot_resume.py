@@ -3,25 +3,31 @@
 A learn trial interrupted after a few rollouts and resumed from its run directory gives the uninterrupted trial's
 result exactly, and the host executes only the rollouts the log did not hold. Ctrl-C (SIGINT to the main thread)
 during an execute stops the arm before ``KeyboardInterrupt`` reaches the caller. A person-mode reset prints what to
-set up and is confirmed by Enter at the host's terminal (a pipe here).
+set up and is confirmed by Enter at the host's terminal (a pipe here). One learner per run directory: a second one,
+in another process, is refused naming the lock file and the holder; a lock whose holder died is taken over.
 """
 
 from __future__ import annotations
 
 import io
+import json
 import logging
 import os
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pytest
 from viewil_robot import RobotHost, ZenohRobot, load_host_config
-from viewil_robot.errors import RunLogError
+from viewil_robot.errors import RunLockedError, RunLogError
+from viewil_robot.runlog import LOCK_NAME, RolloutLog
 from viewil_sim import PandaWorld
 
 from view_core.config import LearnConfig
@@ -178,3 +184,111 @@ def test_a_person_reset_prompts_at_the_host_and_enter_confirms_it(caplog):
             th.join(5)
     prompt_in.close()
     assert any("waiting for a person" in r.getMessage() for r in caplog.records)  # the learn side shows it
+
+
+# one learner per run directory ---
+_HOLDER = """
+import sys
+from viewil_robot.runlog import RolloutLog
+log = RolloutLog(sys.argv[1], resume=True, robot_name="sim")
+print("holding", flush=True)
+sys.stdin.readline()  # until the test says so (or kills it)
+log.close()
+print("released", flush=True)
+"""
+
+
+@contextmanager
+def holder_process(run_dir: Path) -> Iterator[subprocess.Popen]:
+    """Another process holding ``run_dir``'s lock (a learner that is running)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(run_dir)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.strip() == "holding", (line, proc.stderr.read() if proc.poll() is not None else "")
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        for stream in (proc.stdin, proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
+
+
+def test_a_second_learner_on_a_run_directory_is_refused_with_the_holder(tmp_path):
+    run_dir = tmp_path / "run"
+    with holder_process(run_dir) as proc:
+        for resume in (False, True):
+            with pytest.raises(RunLockedError, match="another learner is using this run directory") as err:
+                RolloutLog(run_dir, resume=resume, robot_name="sim")
+            text = str(err.value)
+            assert str(run_dir / LOCK_NAME) in text and f"pid {proc.pid}" in text and socket.gethostname() in text
+            assert err.value.holder["pid"] == proc.pid and err.value.lock_path == str(run_dir / LOCK_NAME)
+        # through the robot plugin: refused in connect(), before any host is reached (none runs here)
+        robot = ZenohRobot(connect=(f"tcp/127.0.0.1:{free_port()}",), run_dir=str(run_dir), connect_timeout_s=30.0)
+        t0 = time.monotonic()
+        with pytest.raises(RunLockedError, match=f"pid {proc.pid}"):
+            robot.connect()
+        assert time.monotonic() - t0 < 5.0  # not after the 30 s connect timeout
+        robot.close()
+        # a clean release clears the record: the next learner takes the lock without a stale warning
+        assert proc.stdin is not None
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "released"
+    assert (run_dir / LOCK_NAME).read_text() == ""
+    RolloutLog(run_dir, resume=True, robot_name="sim").close()
+
+
+def test_viewil_learn_refuses_a_second_learner_on_the_run_directory(tmp_path):
+    run_dir = tmp_path / "run"
+    client = EXAMPLE.parent / "client.toml"
+    with holder_process(run_dir) as proc:
+        run = subprocess.run(
+            [str(Path(sys.executable).parent / "viewil"), "learn", "--task", "pick", "--robot", "ur10-zenoh"]
+            + ["--robot-config", str(client), "--run-dir", str(run_dir), "--resume"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert proc.poll() is None  # the first learner is untouched
+    assert run.returncode != 0 and "Traceback" not in run.stderr, run.stderr
+    assert "another learner is using this run directory" in run.stderr and f"pid {proc.pid}" in run.stderr
+    assert str(run_dir / LOCK_NAME) in run.stderr
+
+
+def test_a_lock_whose_holder_died_is_taken_over_with_a_warning(tmp_path, caplog):
+    run_dir = tmp_path / "run"
+    with holder_process(run_dir) as proc:
+        proc.send_signal(signal.SIGKILL)  # a learner killed outright: the OS drops its lock, its record stays
+        proc.wait()
+    assert f'"pid": {proc.pid}' in (run_dir / LOCK_NAME).read_text()
+    with caplog.at_level(logging.WARNING, logger="viewil_robot.runlog"):
+        log = RolloutLog(run_dir, resume=True, robot_name="sim")
+    try:
+        assert any(
+            "taking over the stale lock" in r.getMessage() and f"pid {proc.pid}" in r.getMessage()
+            for r in caplog.records
+        )
+        assert json.loads((run_dir / LOCK_NAME).read_text())["pid"] == os.getpid()
+        # and it is held again: a second learner (here, in this process: a lock is per open file) is refused
+        with pytest.raises(RunLockedError, match=f"pid {os.getpid()}"):
+            RolloutLog(run_dir, resume=True, robot_name="sim")
+    finally:
+        log.close()
+
+
+def test_a_stale_lock_from_another_host_is_refused(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / LOCK_NAME).write_text(json.dumps({"pid": 4242, "host": "other-machine"}) + "\n")
+    with pytest.raises(RunLockedError, match="host 'other-machine'.*delete the lock file"):
+        RolloutLog(run_dir, resume=True, robot_name="sim")
+    assert not (run_dir / "rollouts.sqlite").exists()  # nothing was opened

@@ -280,8 +280,9 @@ def test_a_protective_stop_is_reported_and_blocks_the_next_plan(rig):
 
 def test_frames_are_refused_without_a_camera(rig):
     backend, _, control, _ = rig
-    with pytest.raises(LimitError, match="no camera"):
+    with pytest.raises(LimitError, match="no camera \\(no \\[camera\\] in its config\\)") as err:
         backend.execute(PICK, render=False, waypoint_frames=True, speed_mps=0.2, accel_mps2=0.5, stop=StopSignal())
+    assert err.value.field == "waypoint_frames"
     assert "moveL" not in control.names()
 
 
@@ -402,6 +403,9 @@ def test_the_ur10_example_configs_parse():
     host = load_host_config(folder / "host-ur10.toml")
     assert host.backend.kind == "ur-rtde" and host.reset.mode == "person" and host.access is not None
     assert host.zenoh.tls is not None and Path(host.zenoh.tls.root_ca_certificate).is_absolute()
+    # the camera's extrinsics file is taken relative to the config's folder, read when the camera opens
+    assert host.camera is not None and host.camera.extrinsics_file == str(folder / "calibration" / "recording.json")
+    assert host.camera.playback is None and host.camera.hole_filling == "farthest"
     from viewil_robot.config import load_client_config
 
     for who in ("operator", "observer"):

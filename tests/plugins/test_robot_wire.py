@@ -382,7 +382,8 @@ def test_every_hostile_request_is_refused_as_the_fuzzer_expects(limits):
                     speed_mps=req.speed_mps,
                     accel_mps2=req.accel_mps2,
                 )
-            got = "state" if isinstance(req, wire.ResetDoneRequest) else "accepted"
+            # decoded alone, a reset-done finds no reset waiting and a valid stop is answered "done"
+            got = {wire.ResetDoneRequest: "state", wire.StopRequest: "done"}.get(type(req), "accepted")
         except WireError:
             got = "invalid"
         except LimitError:

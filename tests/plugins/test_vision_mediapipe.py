@@ -1,10 +1,13 @@
-"""The ``mediapipe`` hand detector: registration without the extra, the landmarks-to-detection conversion, and the
-adapter's use of the MediaPipe Tasks API through a fake ``mediapipe`` package.
+"""The ``mediapipe`` hand detector: registration without the extra, the landmarks-to-detection conversion, the
+adapter's use of the MediaPipe Tasks API through a fake ``mediapipe`` package, and the same calls against the real
+package (mediapipe 1.5.0).
 
-The real MediaPipe path is not exercised: mediapipe is not installed in the test environment (it is an optional
-extra outside ``all``) and no ``hand_landmarker.task`` model file can be obtained offline. The fake below stands in
-for the transport only (``mp.Image``, ``BaseOptions``, ``HandLandmarkerOptions``, ``HandLandmarker``): it records
-what the adapter hands it and returns canned landmarks, so the adapter's own logic is what is tested.
+The fake stands in for the transport only (``mp.Image``, ``BaseOptions``, ``HandLandmarkerOptions``,
+``HandLandmarker``): it records what the adapter hands it and returns canned landmarks, so the adapter's own logic is
+what is tested. The ``real_mp`` tests run on the installed mediapipe: the options the adapter builds are MediaPipe's
+own classes and go through its C conversion, model files it cannot load are made here (no model file can be
+downloaded offline, so no real detection runs), and the frame is a real ``mp.Image``. They skip only where mediapipe
+is not installed, with the install line as the reason; ``scripts/setup.sh`` installs it, so CI runs them.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import json
 import subprocess
 import sys
 import types
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -385,3 +389,144 @@ def test_bad_hand_detector_params_fail_in_one_line_before_the_recording_is_read(
     rc = main([*argv, "--hand-detector-params", given])
     err = capsys.readouterr().err
     assert rc == 2 and message in err, err
+
+
+# the real mediapipe ---------------------------------------------------------------------------------------------------
+#: how CI gets it (scripts/setup.sh): mediapipe 1.5.0 declares opencv-contrib-python, which would replace viewil's
+#: opencv-python-headless, so it is installed without its declared dependencies and the ones it uses are named
+REAL_MEDIAPIPE = (
+    "mediapipe is not installed; install it beside opencv-python-headless with: pip install --no-deps "
+    "mediapipe==1.5.0 'absl-py~=2.3' 'flatbuffers~=25.9' 'sounddevice~=0.5' certifi (scripts/setup.sh does)"
+)
+
+
+@pytest.fixture
+def real_mp() -> tuple[types.ModuleType, types.ModuleType, types.ModuleType]:
+    """(mediapipe, mediapipe.tasks.python, mediapipe.tasks.python.vision): the installed package."""
+    vision = pytest.importorskip("mediapipe.tasks.python.vision", reason=REAL_MEDIAPIPE)
+    import mediapipe as mp
+    from mediapipe.tasks import python as tasks
+
+    return mp, tasks, vision
+
+
+def _zip(path: Path, members: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(path, "w") as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return path
+
+
+#: a flatbuffer with TensorFlow Lite's file identifier and nothing valid after it
+_TFL3_HEADER = b"\x1c\x00\x00\x00TFL3" + bytes(200)
+
+#: model files MediaPipe 1.5.0 refuses, and (part of) what it says about each
+BAD_MODELS: dict[str, tuple[Callable[[Path], Path], str]] = {
+    "not a zip": (lambda p: (p.write_bytes(b"garbage, not a model" * 8), p)[1], "Unable to open zip archive"),
+    "empty": (lambda p: (p.write_bytes(b""), p)[1], "Unable to"),
+    "a zip without the models": (lambda p: _zip(p, {"readme.txt": b"hello"}), "hand_detector.tflite"),
+    "models that are not flatbuffers": (
+        lambda p: _zip(p, {"hand_detector.tflite": b"x" * 100, "hand_landmarks_detector.tflite": b"y" * 100}),
+        "not a valid Flatbuffer",
+    ),
+    "models with only a TFLite header": (
+        lambda p: _zip(p, {"hand_detector.tflite": _TFL3_HEADER, "hand_landmarks_detector.tflite": _TFL3_HEADER}),
+        "Could not build model",
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", list(BAD_MODELS))
+def test_real_mediapipe_refuses_a_bad_model_file_with_our_error_naming_it(real_mp, tmp_path, kind):
+    make, says = BAD_MODELS[kind]
+    path = make(tmp_path / "hand_landmarker.task")
+    with pytest.raises(ModelFileError) as err:
+        MediaPipeHandDetector(model_path=str(path))
+    message = str(err.value)
+    assert err.value.path == path and str(path) in message
+    assert "cannot load" in message and "Hand Landmarker model" in message and MODEL_PAGE in message
+    assert says in message, message  # MediaPipe's own reason is kept
+
+
+def test_real_mediapipe_is_given_its_own_option_classes(real_mp, tmp_path, monkeypatch):
+    _mp, tasks, vision = real_mp
+    seen: list[Any] = []
+    create = vision.HandLandmarker.create_from_options
+
+    def recorded(options: Any) -> Any:
+        seen.append(options)
+        return create(options)  # the real one: converts the options to its C structs, then fails on the file
+
+    monkeypatch.setattr(vision.HandLandmarker, "create_from_options", recorded)
+    path = BAD_MODELS["not a zip"][0](tmp_path / "hand_landmarker.task")
+    with pytest.raises(ModelFileError):
+        MediaPipeHandDetector(
+            model_path=str(path), num_hands=3, min_detection_confidence=0.7, min_presence_confidence=0.25
+        )
+    (options,) = seen
+    assert isinstance(options, vision.HandLandmarkerOptions)
+    assert isinstance(options.base_options, tasks.BaseOptions)
+    assert options.base_options.model_asset_path == str(path) and options.base_options.model_asset_buffer is None
+    assert options.running_mode is vision.RunningMode.IMAGE and options.result_callback is None
+    assert (options.num_hands, options.min_hand_detection_confidence, options.min_hand_presence_confidence) == (
+        3,
+        0.7,
+        0.25,
+    )
+    assert options.base_options.to_ctypes().model_asset_path == str(path).encode()
+
+
+def test_real_mediapipe_a_missing_model_file_is_named_with_where_to_get_one(real_mp, tmp_path, monkeypatch):
+    _mp, _tasks, vision = real_mp
+    seen: list[Any] = []
+    monkeypatch.setattr(vision.HandLandmarker, "create_from_options", lambda options: seen.append(options))
+    missing = tmp_path / "models" / "hand_landmarker.task"
+    with pytest.raises(ConfigError) as err:
+        MediaPipeHandDetector(model_path=str(missing))
+    message = str(err.value)
+    assert str(missing) in message and "no such file" in message and MODEL_PAGE in message
+    assert err.value.key == "model_path" and seen == []  # refused before MediaPipe is asked
+
+
+def test_real_mediapipe_gets_an_srgb_image_and_its_result_is_read(real_mp, tmp_path, monkeypatch):
+    mp, _tasks, vision = real_mp
+    from mediapipe.tasks.python.components.containers import Category as MpCategory
+    from mediapipe.tasks.python.components.containers import NormalizedLandmark
+
+    images: list[Any] = []
+    strong = landmarks((0.5, 0.4, 0.9, 0.8), (0.7, 0.8))
+    weak = landmarks((0.1, 0.1, 0.2, 0.2), (0.15, 0.2))
+    unset = [NormalizedLandmark() for _ in range(21)]  # a hand whose coordinates MediaPipe left unset
+
+    def hand_result(xy: np.ndarray) -> list[Any]:
+        return [NormalizedLandmark(x=float(x), y=float(y), z=0.0) for x, y in xy]
+
+    answer = vision.HandLandmarkerResult(
+        handedness=[[MpCategory(index=0, score=0.6, category_name="Left")], [MpCategory(score=0.9)], [MpCategory()]],
+        hand_landmarks=[hand_result(weak), hand_result(strong), unset],
+        hand_world_landmarks=[],
+    )
+
+    class Landmarker:
+        """Stands in for the C landmarker only: the model cannot be had offline."""
+
+        def detect(self, image: Any) -> Any:
+            images.append(image)
+            return answer
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(vision.HandLandmarker, "create_from_options", lambda options: Landmarker())
+    model = tmp_path / "hand_landmarker.task"
+    model.write_bytes(b"never read")
+    rgb = np.random.default_rng(1).integers(0, 256, (100, 200, 3), dtype=np.uint8)
+    with MediaPipeHandDetector(model_path=str(model), box_margin=0.05) as detector:
+        d = detector.detect(rgb)
+    (image,) = images
+    assert isinstance(image, mp.Image) and image.image_format == mp.ImageFormat.SRGB
+    assert (image.width, image.height) == (200, 100)
+    np.testing.assert_array_equal(image.numpy_view(), rgb)
+    assert d is not None and d.score == pytest.approx(0.9)
+    np.testing.assert_allclose(d.box_px, detection_from_landmarks(strong, 0.9, 200, 100, 0.05).box_px)
+    np.testing.assert_allclose(d.wrist_px, [140.0, 80.0])

@@ -7,7 +7,8 @@
 - ``ResultStore(path)``: the WAL results database (campaigns, runs, trials, rollouts, artifacts, the run lease);
   one driver at a time holds its lease (``LeaseHeld`` otherwise); its rows are the dataclasses ``CampaignRow``,
   ``RunRow``, ``TrialRow``, ``RolloutRow``, ``ArtifactRow``; the driver writes ``TrialRecord``s. ``ResultReader(path)``
-  opens it read-only for reports, status and export.
+  opens it read-only for reports, status and export; ``grasp_agreement`` counts the camera observer's grasp signal
+  against the physics judge (``GraspAgreementRow``).
 - ``compare_specs(stored, spec)``: same spec, a subset, an explicit extension (``--extend``) or a refused change.
 - ``TrialWorker``: runs one trial at a time, owning its robot and its ``DemoCache``; reports a ``TrialAttempt``.
 - ``SerialBackend`` / ``RayBackend``: run trials with retries and per-trial timeouts (``RetryPolicy``).
@@ -38,7 +39,15 @@ from view_core.campaign.grid import (
     iter_trials,
     trial_seed,
 )
-from view_core.campaign.rows import ArtifactRow, CampaignRow, RolloutRow, RunRow, TrialRecord, TrialRow
+from view_core.campaign.rows import (
+    ArtifactRow,
+    CampaignRow,
+    GraspAgreementRow,
+    RolloutRow,
+    RunRow,
+    TrialRecord,
+    TrialRow,
+)
 from view_core.campaign.runner import (
     Backend,
     Batch,
@@ -71,6 +80,7 @@ __all__ = [
     "RetryPolicy",
     "Batch",
     "RichProgress",
+    "GraspAgreementRow",
     "RolloutRow",
     "RunRow",
     "RunSummary",

@@ -510,6 +510,11 @@ def run_campaign(
                 taken = store.acquire_lease(spec.name)
                 if taken:
                     note(taken)
+                if store.upgraded_from is not None:
+                    note(
+                        f"{db}: results database upgraded from schema {store.upgraded_from} to 3 (rollouts gained "
+                        "holding_physics and occluded_rows; stored results and hashes unchanged)"
+                    )
                 campaign_id, digest, extension = _plan_campaign(store, spec, extend=extend, db=db)
                 if extension is not None:
                     note(f"campaign {spec.name!r} extended: {describe_extension(extension)}")

@@ -25,6 +25,7 @@ __all__ = [
     "LeaseRow",
     "TrialRow",
     "RolloutRow",
+    "GraspAgreementRow",
     "ArtifactRow",
     "column_names",
     "from_sql",
@@ -209,6 +210,9 @@ class TrialRow:
 class RolloutRow:
     """A row of ``rollouts`` joined with its trial's identity (``ResultStore.rollouts``). holding_grasp,
     physics_success and object_lost are 0 / 1; rewards_json: per waypoint; positions_json: (n, 3) metres.
+    holding_physics: the physics judge's holding beside the camera observer's ``holding_grasp`` (0 / 1; None without
+    a vision signal, and in rollouts stored before schema 3); occluded_rows: the explored plan's waypoints where the
+    camera did not see the object (None in rollouts stored before schema 3).
     """
 
     campaign: str
@@ -230,10 +234,45 @@ class RolloutRow:
     object_lost: int
     sim_steps: int
     wall_s: float
+    holding_physics: int | None = None
+    occluded_rows: int | None = None
 
     @property
     def cell(self) -> dict[str, Any]:
         return dict(json.loads(self.cell_json))
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraspAgreementRow:
+    """The camera observer's grasp signal against the physics judge, over one variant's rollouts
+    (``ResultStore.grasp_agreement``); task is None unless the counts are per task.
+
+    rollouts: all of them; with_vision: those with a vision signal and the physics verdict beside it (the camera
+    observer's); agree: the two say the same; vision_only: vision says held, physics not; physics_only: physics says
+    held, vision not; occluded_rows: waypoints where the camera did not see the object, summed; occluded_rollouts:
+    rollouts with at least one.
+    """
+
+    campaign: str
+    stage: str
+    variant: str
+    task: str | None
+    rollouts: int
+    with_vision: int
+    agree: int
+    vision_only: int
+    physics_only: int
+    occluded_rows: int
+    occluded_rollouts: int
+
+    @property
+    def disagree(self) -> int:
+        return self.vision_only + self.physics_only
+
+    @property
+    def agreement(self) -> float | None:
+        """The share of the rollouts with a vision signal where it agrees with physics; None without one."""
+        return self.agree / self.with_vision if self.with_vision else None
 
 
 @dataclass(frozen=True, kw_only=True)

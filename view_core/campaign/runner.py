@@ -709,9 +709,14 @@ class RayBackend(Backend):
                     continue
                 pick = next((i for i, t in enumerate(queue) if slot.id not in book.tried_on[t.key]), None)
                 if pick is None:
-                    # everything left already failed here: leave it to a ready actor that has not tried it, if any
-                    tried = book.tried_on[queue[0].key]
-                    if any(s.id != slot.id and s.ready and s.id not in tried for s in self._slots.values()):
+                    # everything left already failed here: leave it to another actor that has not tried it, ready
+                    # or still starting (on a loaded machine the second may not be up yet; not past the start
+                    # timeout, so an actor that never starts cannot hold the retry forever)
+                    tried, now = book.tried_on[queue[0].key], time.monotonic()
+                    if any(
+                        s.id != slot.id and s.id not in tried and (s.ready or now - s.created < self.startup_timeout_s)
+                        for s in self._slots.values()
+                    ):
                         continue
                     pick = 0
                 trial = queue[pick]

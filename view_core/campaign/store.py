@@ -21,8 +21,13 @@ Readers (``campaign status``, ``export``, reports) use ``ResultReader``: the fil
 schema version and tables checked, every ``sqlite3`` error turned into a one-line ConfigError naming the file; it
 never creates a table or changes the journal mode.
 
-Rows come back as frozen dataclasses (``view_core.campaign.rows``) holding the values as stored; a database of another
-schema version is refused with a ConfigError naming the file.
+Rows come back as frozen dataclasses (``view_core.campaign.rows``) holding the values as stored. The schema and its
+versions are ``view_core.campaign.store_schema``'s: a schema-2 file is upgraded when a ``ResultStore`` opens it (two
+nullable rollout columns added; its hashes untouched) and read as it is by a ``ResultReader``; a file of any other
+version is refused with a ConfigError naming the file.
+
+``grasp_agreement`` counts, per variant, the rollouts where the camera observer's grasp signal (``holding_grasp``)
+and the physics judge's (``holding_physics``) agree and disagree, and the waypoints the camera did not see.
 """
 
 from __future__ import annotations
@@ -46,16 +51,27 @@ from view_core.campaign.rows import (
     ArtifactRow,
     CampaignRow,
     ExistingTrial,
+    GraspAgreementRow,
     LeaseRow,
     RolloutRow,
     RunRow,
     RunStatus,
     TrialRecord,
     TrialRow,
-    column_names,
     from_sql,
 )
 from view_core.campaign.spec import CampaignSpec
+from view_core.campaign.store_schema import (
+    ADDED_ROLLOUT_COLUMNS,
+    READABLE_VERSIONS,
+    SCHEMA,
+    SCHEMA_VERSION,
+    check_tables,
+    migrate,
+    rollout_columns,
+    sql_problem,
+    version_problem,
+)
 from view_core.errors import ConfigError, ShapeError
 
 __all__ = [
@@ -68,127 +84,10 @@ __all__ = [
     "LEASE_TIMEOUT_S",
 ]
 
-#: 2: runs.status / reason / spec_digest / extension_json, the lease table, artifacts keyed by sha256
-SCHEMA_VERSION = 2
 #: a lease whose heartbeat is older than this is stale (the heartbeat is renewed every LEASE_TIMEOUT_S / 10)
 LEASE_TIMEOUT_S = 120.0
 #: the longest text value (a trial's error, its waypoints) a row may hold, characters
 MAX_TEXT_CHARS = 10_000_000
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS campaigns (
-    id INTEGER PRIMARY KEY,
-    name TEXT NOT NULL UNIQUE,
-    source TEXT NOT NULL,
-    spec_toml TEXT NOT NULL,
-    spec_json TEXT NOT NULL,
-    spec_digest TEXT NOT NULL,
-    seed INTEGER NOT NULL,
-    trials_per_cell INTEGER NOT NULL,
-    expected_json TEXT NOT NULL,
-    created_at REAL NOT NULL,
-    updated_at REAL NOT NULL
-);
-CREATE TABLE IF NOT EXISTS runs (
-    id INTEGER PRIMARY KEY,
-    campaign_id INTEGER NOT NULL REFERENCES campaigns(id),
-    backend TEXT NOT NULL,
-    workers INTEGER,
-    address TEXT,
-    started_at REAL NOT NULL,
-    finished_at REAL,
-    trials_done INTEGER NOT NULL DEFAULT 0,
-    trials_failed INTEGER NOT NULL DEFAULT 0,
-    wall_s REAL,
-    meta_json TEXT NOT NULL,
-    status TEXT NOT NULL DEFAULT 'running' CHECK (status IN ('running', 'finished', 'interrupted', 'failed')),
-    reason TEXT,
-    spec_digest TEXT NOT NULL,
-    extension_json TEXT
-);
-CREATE TABLE IF NOT EXISTS trials (
-    id INTEGER PRIMARY KEY,
-    campaign_id INTEGER NOT NULL REFERENCES campaigns(id),
-    run_id INTEGER REFERENCES runs(id),
-    key TEXT NOT NULL,
-    stage TEXT NOT NULL,
-    variant TEXT NOT NULL,
-    label TEXT NOT NULL,
-    task TEXT NOT NULL,
-    noise_model TEXT NOT NULL,
-    noise_std_m REAL NOT NULL,
-    compressor TEXT NOT NULL,
-    explorer TEXT NOT NULL,
-    residual TEXT,
-    cell_json TEXT NOT NULL,
-    trial_index INTEGER NOT NULL,
-    seed INTEGER NOT NULL,
-    config_hash TEXT NOT NULL,
-    config_json TEXT NOT NULL,
-    status TEXT NOT NULL CHECK (status IN ('done', 'failed')),
-    success INTEGER,
-    rollouts INTEGER,
-    grasp_rollouts INTEGER,
-    task_rollouts INTEGER,
-    waypoints INTEGER,
-    explorer_done INTEGER,
-    physics_success INTEGER,
-    physics_reason TEXT,
-    object_lost_rollouts INTEGER,
-    wall_s REAL,
-    attempts INTEGER NOT NULL,
-    node TEXT,
-    worker_pid INTEGER,
-    error TEXT,
-    waypoints_json TEXT,
-    finished_at REAL NOT NULL,
-    UNIQUE (campaign_id, key)
-);
-CREATE INDEX IF NOT EXISTS trials_by_cell ON trials (campaign_id, stage, variant, task);
-CREATE TABLE IF NOT EXISTS rollouts (
-    trial_id INTEGER NOT NULL REFERENCES trials(id) ON DELETE CASCADE,
-    idx INTEGER NOT NULL,
-    subtask INTEGER NOT NULL,
-    phase TEXT NOT NULL,
-    score REAL NOT NULL,
-    rewards_json TEXT NOT NULL,
-    positions_json TEXT NOT NULL,
-    holding_grasp INTEGER NOT NULL,
-    physics_success INTEGER NOT NULL,
-    object_lost INTEGER NOT NULL,
-    sim_steps INTEGER NOT NULL,
-    wall_s REAL NOT NULL,
-    PRIMARY KEY (trial_id, idx)
-);
-CREATE TABLE IF NOT EXISTS artifacts (
-    campaign_id INTEGER NOT NULL REFERENCES campaigns(id),
-    name TEXT NOT NULL,
-    path TEXT NOT NULL,
-    sha256 TEXT NOT NULL,
-    meta_json TEXT NOT NULL,
-    created_at REAL NOT NULL,
-    PRIMARY KEY (campaign_id, sha256)
-);
-CREATE TABLE IF NOT EXISTS lease (
-    id INTEGER PRIMARY KEY CHECK (id = 1),
-    token TEXT NOT NULL,
-    campaign TEXT NOT NULL,
-    run_id INTEGER,
-    pid INTEGER NOT NULL,
-    host TEXT NOT NULL,
-    acquired_at REAL NOT NULL,
-    heartbeat_at REAL NOT NULL
-);
-"""
-
-_ROW_TABLES = {
-    "campaigns": CampaignRow,
-    "runs": RunRow,
-    "trials": TrialRow,
-    "artifacts": ArtifactRow,
-    "lease": LeaseRow,
-}
-_TABLES = (*_ROW_TABLES, "rollouts")
 
 #: trial result fields copied into columns of the same name
 _RESULT_COLUMNS = (
@@ -213,26 +112,6 @@ class LeaseHeld(ConfigError):
         self.holder = holder
 
 
-def _version_problem(path: Path, version: int) -> ConfigError:
-    if version < SCHEMA_VERSION:
-        hint = "it was written by an older viewil: read it with that version, or start a new database (--db)"
-    else:
-        hint = "it was written by a newer viewil: upgrade viewil, or use another --db"
-    return ConfigError(
-        f"{path}: results database schema version {version}; this viewil reads version {SCHEMA_VERSION} ({hint})",
-        source=str(path),
-        key="db",
-    )
-
-
-def _sql_problem(path: Path, exc: BaseException) -> ConfigError:
-    return ConfigError(
-        f"{path}: cannot read it as a viewil results database ({type(exc).__name__}: {str(exc).splitlines()[0]})",
-        source=str(path),
-        key="db",
-    )
-
-
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -251,36 +130,23 @@ def _holder_text(holder: LeaseRow, now: float) -> str:
     )
 
 
-def _check_tables(path: Path, db: sqlite3.Connection) -> None:
-    """Every table the schema names, with exactly its columns (else the file is some other database)."""
-    names = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    missing = [t for t in _TABLES if t not in names]
-    if missing:
-        raise ConfigError(
-            f"{path}: not a viewil results database (no table {', '.join(missing)})", source=str(path), key="db"
-        )
-    for table, cls in _ROW_TABLES.items():
-        have = [r[1] for r in db.execute(f"PRAGMA table_info({table})")]
-        if have != column_names(cls):
-            raise ConfigError(
-                f"{path}: not a viewil results database of schema {SCHEMA_VERSION} (table {table} has columns "
-                f"{', '.join(have)})",
-                source=str(path),
-                key="db",
-            )
-
-
 class _Reads:
     """The queries readers and the writer share; ``self._db`` is the connection, ``self.path`` the file."""
 
     path: Path
     _db: sqlite3.Connection
+    #: the rollouts table has holding_physics / occluded_rows (schema 3; a reader of a schema-2 file reads None)
+    _vision_columns: bool
+
+    def _rollout_column(self, name: str) -> str:
+        """The SQL for one of the rollouts columns schema 3 added: the column, or NULL in a schema-2 file."""
+        return f"r.{name}" if self._vision_columns else "NULL"
 
     def _rows(self, sql: str, args: Sequence[Any] = ()) -> list[sqlite3.Row]:
         try:
             return list(self._db.execute(sql, tuple(args)).fetchall())
         except sqlite3.Error as exc:
-            raise _sql_problem(self.path, exc) from exc
+            raise sql_problem(self.path, exc) from exc
 
     def campaigns(self) -> list[CampaignRow]:
         return [from_sql(CampaignRow, r) for r in self._rows("SELECT * FROM campaigns ORDER BY id")]
@@ -313,15 +179,49 @@ class _Reads:
 
     def rollouts(self, campaign_id: int | None = None, *, stage: str | None = None) -> list[RolloutRow]:
         """Rollout rows joined with their trial's identity (campaign, key, stage, variant, task, cell, seed)."""
+        vision = ", ".join(f"{self._rollout_column(c)} AS {c}" for c in ADDED_ROLLOUT_COLUMNS)
         sql = (
             "SELECT c.name AS campaign, t.key, t.stage, t.variant, t.task, t.noise_std_m, t.cell_json, t.seed,"
             " r.idx, r.subtask, r.phase, r.score, r.rewards_json, r.positions_json, r.holding_grasp, r.physics_success,"
-            " r.object_lost, r.sim_steps, r.wall_s FROM rollouts r JOIN trials t ON t.id = r.trial_id"
+            f" r.object_lost, r.sim_steps, r.wall_s, {vision} FROM rollouts r JOIN trials t ON t.id = r.trial_id"
             " JOIN campaigns c ON c.id = t.campaign_id WHERE 1 = 1"
         )
         where, args = _filters("t.", campaign_id, stage)
         sql += where + " ORDER BY t.campaign_id, t.key, r.idx"
         return [from_sql(RolloutRow, r) for r in self._rows(sql, args)]
+
+    def grasp_agreement(
+        self, campaign_id: int | None = None, *, stage: str | None = None, by_task: bool = False
+    ) -> list[GraspAgreementRow]:
+        """How often the camera observer's grasp signal and the physics judge agree, per campaign, stage and variant
+        (and task, with ``by_task``), in that order. Every variant with rollouts has a row; one whose rollouts carry
+        no vision signal (the state observer, or rollouts of a schema-2 file) counts 0 ``with_vision``.
+        """
+        physics, occluded = self._rollout_column("holding_physics"), self._rollout_column("occluded_rows")
+        task = "t.task" if by_task else "NULL"
+        sql = (
+            f"SELECT c.name AS campaign, t.stage, t.variant, {task} AS task, COUNT(*) AS rollouts,"
+            f" TOTAL({physics} IS NOT NULL) AS with_vision,"
+            f" TOTAL({physics} IS NOT NULL AND r.holding_grasp = {physics}) AS agree,"
+            f" TOTAL(r.holding_grasp = 1 AND {physics} = 0) AS vision_only,"
+            f" TOTAL(r.holding_grasp = 0 AND {physics} = 1) AS physics_only,"
+            f" TOTAL({occluded}) AS occluded_rows, TOTAL(COALESCE({occluded}, 0) > 0) AS occluded_rollouts"
+            " FROM rollouts r JOIN trials t ON t.id = r.trial_id JOIN campaigns c ON c.id = t.campaign_id WHERE 1 = 1"
+        )
+        where, args = _filters("t.", campaign_id, stage)
+        group = "c.id, t.stage, t.variant" + (", t.task" if by_task else "")
+        sql += f"{where} GROUP BY {group} ORDER BY {group}"
+        counts = ("rollouts", "with_vision", "agree", "vision_only", "physics_only", "occluded_rows")
+        return [
+            GraspAgreementRow(
+                campaign=r["campaign"],
+                stage=r["stage"],
+                variant=r["variant"],
+                task=r["task"],
+                **{k: int(r[k]) for k in (*counts, "occluded_rollouts")},
+            )
+            for r in self._rows(sql, args)
+        ]
 
     def counts(self, campaign_id: int) -> dict[str, dict[str, int]]:
         """Stage -> {"done": n, "failed": n}."""
@@ -361,7 +261,8 @@ class ResultReader(_Reads):
     """A results database opened read-only (``mode=ro``) for status, export and reports; a context manager.
 
     Refuses, with a one-line ConfigError naming the file, a missing file, a directory, a file that is not SQLite, an
-    empty or unrelated SQLite database and one of another schema version. Writes nothing, ever.
+    empty or unrelated SQLite database and one of a schema version it cannot read; a schema-2 file is read as it is
+    (its rollouts' holding_physics and occluded_rows are None). Writes nothing, ever.
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -373,7 +274,7 @@ class ResultReader(_Reads):
         try:
             self._db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
         except sqlite3.Error as exc:
-            raise _sql_problem(self.path, exc) from exc
+            raise sql_problem(self.path, exc) from exc
         self._db.row_factory = sqlite3.Row
         with _closed_on_error(self._db, self.path):
             version = int(self._db.execute("PRAGMA user_version").fetchone()[0])
@@ -383,9 +284,10 @@ class ResultReader(_Reads):
                     source=str(self.path),
                     key="db",
                 )
-            if version != SCHEMA_VERSION:
-                raise _version_problem(self.path, version)
-            _check_tables(self.path, self._db)
+            if version not in READABLE_VERSIONS:
+                raise version_problem(self.path, version)
+            check_tables(self.path, self._db, version)
+            self._vision_columns = set(ADDED_ROLLOUT_COLUMNS) <= set(rollout_columns(self._db))
 
     def __enter__(self) -> ResultReader:
         return self
@@ -397,8 +299,9 @@ class ResultReader(_Reads):
 class ResultStore(_Reads):
     """One SQLite results database, for writing. Use as a context manager, or call ``close``.
 
-    Creates the tables in a new (or empty) file; refuses a file that holds other tables, one of another schema
-    version and anything that is not SQLite, with a ConfigError naming the file and touching nothing.
+    Creates the tables in a new (or empty) file and upgrades a schema-2 file (``store_schema.migrate``; the version
+    it had is kept in ``upgraded_from``); refuses a file that holds other tables, one of a schema version it cannot
+    read and anything that is not SQLite, with a ConfigError naming the file and touching nothing.
     """
 
     def __init__(self, path: str | Path, *, lease_timeout_s: float = LEASE_TIMEOUT_S) -> None:
@@ -410,10 +313,12 @@ class ResultStore(_Reads):
         self._token: str | None = None
         self._heartbeat: threading.Thread | None = None
         self._stop = threading.Event()
+        #: the schema version this file had when this store upgraded it on opening (None: it was up to date)
+        self.upgraded_from: int | None = None
         try:
             self._db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
         except sqlite3.Error as exc:
-            raise _sql_problem(self.path, exc) from exc
+            raise sql_problem(self.path, exc) from exc
         self._db.row_factory = sqlite3.Row
         with _closed_on_error(self._db, self.path):
             self._open()
@@ -429,18 +334,21 @@ class ResultStore(_Reads):
                     source=str(self.path),
                     key="db",
                 )
-        elif version != SCHEMA_VERSION:
-            raise _version_problem(self.path, version)
+        elif version not in READABLE_VERSIONS:
+            raise version_problem(self.path, version)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.execute("PRAGMA foreign_keys=ON")
         if version == 0:
             with self._tx() as db:
-                for statement in _SCHEMA.split(";"):
+                for statement in SCHEMA.split(";"):
                     if statement.strip():
                         db.execute(statement)
                 db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
-        _check_tables(self.path, self._db)
+        elif version != SCHEMA_VERSION:
+            self.upgraded_from = migrate(self.path, self._db)
+        check_tables(self.path, self._db)
+        self._vision_columns = True
 
     def close(self) -> None:
         self.release_lease()
@@ -672,8 +580,8 @@ class ResultStore(_Reads):
                 trial_id = cur.lastrowid
                 db.executemany(
                     "INSERT INTO rollouts (trial_id, idx, subtask, phase, score, rewards_json, positions_json,"
-                    " holding_grasp, physics_success, object_lost, sim_steps, wall_s)"
-                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    " holding_grasp, physics_success, object_lost, sim_steps, wall_s, holding_physics, occluded_rows)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     [(trial_id, *r) for r in rollouts],
                 )
                 if run_id is not None:
@@ -777,6 +685,8 @@ def _rollout_values(trial: PlannedTrial, record: TrialRecord) -> list[tuple[Any,
                 int(bool(r.object_lost)),
                 int(r.sim_steps),
                 float(r.wall_s),
+                None if r.holding_physics is None else int(bool(r.holding_physics)),
+                int(r.occluded_rows),
             )
         except (TypeError, ValueError, OverflowError) as exc:
             raise ShapeError(f"trial {trial.key}: rollout {r.index}: its result cannot be stored: {exc}") from exc
@@ -805,7 +715,7 @@ def _closed_on_error(db: sqlite3.Connection, path: Path) -> Iterator[None]:
         yield
     except sqlite3.Error as exc:
         db.close()
-        raise _sql_problem(path, exc) from exc
+        raise sql_problem(path, exc) from exc
     except BaseException:
         db.close()
         raise

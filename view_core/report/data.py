@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from view_core.campaign.grid import MAIN, cells
-from view_core.campaign.rows import ArtifactRow, CampaignRow, RolloutRow, RunRow, TrialRow
+from view_core.campaign.rows import ArtifactRow, CampaignRow, GraspAgreementRow, RolloutRow, RunRow, TrialRow
 from view_core.campaign.spec import CampaignSpec
 from view_core.campaign.store import ResultReader
 from view_core.errors import ConfigError
@@ -31,6 +31,8 @@ class CampaignData:
     runs: list[RunRow]
     artifacts: list[ArtifactRow]
     summaries: list[CellSummary]
+    #: the camera observer's grasp signal against the physics judge, per variant and task (main stage)
+    grasp: list[GraspAgreementRow]
 
     @property
     def name(self) -> str:
@@ -106,6 +108,7 @@ def load_campaigns(db_path: str | Path, *, campaign: str | None = None, rollouts
                     runs=store.runs(row.id),
                     artifacts=store.artifacts(row.id),
                     summaries=summaries,
+                    grasp=store.grasp_agreement(row.id, stage=MAIN, by_task=True),
                 )
             )
     return out

@@ -103,6 +103,38 @@ def _change_table(data: CampaignData) -> Block | None:
     )
 
 
+def _grasp_table(data: CampaignData) -> Block | None:
+    """The camera observer's grasp signal against the physics judge, for the variants that have one."""
+    order = {v: k for k, v in enumerate(data.spec.variants)}
+    rows = sorted((r for r in data.grasp if r.with_vision), key=lambda r: (order.get(r.variant, len(order)), r.task))
+    if not rows:
+        return None
+    body = [
+        [
+            data.spec.variant_label(r.variant),
+            r.task or "all",
+            str(r.with_vision),
+            str(r.agree),
+            str(r.vision_only),
+            str(r.physics_only),
+            f"{100 * (r.agreement or 0.0):.1f}%",
+            f"{r.occluded_rows} in {r.occluded_rollouts}",
+        ]
+        for r in rows
+    ]
+    headers = [
+        "variant",
+        "task",
+        "rollouts",
+        "agree",
+        "vision held, physics not",
+        "physics held, vision not",
+        "agreement",
+        "occluded rows (in rollouts)",
+    ]
+    return Block("table", headers=headers, rows=body)
+
+
 def _errors(data: CampaignData, limit: int = 10) -> list[Block]:
     failed = [t for t in data.trials if t.status == "failed"]
     if not failed:
@@ -177,6 +209,18 @@ def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Pa
     change = _change_table(data)
     if change is not None and change.rows:
         blocks += [Block("h3", "Change in rollouts"), change]
+    grasp = _grasp_table(data)
+    if grasp is not None:
+        blocks += [
+            Block("h3", "Vision grasp signal against the physics judge"),
+            Block(
+                "p",
+                "Rollouts of the camera observer's variants: its grasp signal (what the explorer was told) beside "
+                "the simulator's holding at the same row, which only evaluates; occluded rows are waypoints where "
+                "the camera did not see the object.",
+            ),
+            grasp,
+        ]
     train = [s for s in data.summaries if s.stage == TRAIN]
     if train:
         blocks += [Block("h3", "Residual training stage"), _cell_table(train, axes)]
