@@ -41,6 +41,13 @@ def _intrinsics(rs: Any, w: int, h: int, f: float) -> Any:
     return i
 
 
+def _stream(rs: Any, kind: Any, uid: int, w: int, h: int, bpp: int, fmt: Any, f: float) -> Any:
+    vs = rs.video_stream()
+    vs.type, vs.index, vs.uid, vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = kind, 0, uid, w, h, 30, bpp, fmt
+    vs.intrinsics = _intrinsics(rs, w, h, f)
+    return vs
+
+
 def write_recording(
     path: str | Path,
     n_frames: int,
@@ -59,32 +66,8 @@ def write_recording(
 
     dev = rs.software_device()
     ds, cs = dev.add_sensor("Depth"), dev.add_sensor("Color")
-    vs = rs.video_stream()
-    vs.type, vs.index, vs.uid, vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = (
-        rs.stream.depth,
-        0,
-        0,
-        DEPTH_W,
-        DEPTH_H,
-        30,
-        2,
-        rs.format.z16,
-    )
-    vs.intrinsics = _intrinsics(rs, DEPTH_W, DEPTH_H, DEPTH_F)
-    dp = ds.add_video_stream(vs)
-    cv = rs.video_stream()
-    cv.type, cv.index, cv.uid, cv.width, cv.height, cv.fps, cv.bpp, cv.fmt = (
-        rs.stream.color,
-        0,
-        1,
-        COLOR_W,
-        COLOR_H,
-        30,
-        3,
-        rs.format.rgb8,
-    )
-    cv.intrinsics = _intrinsics(rs, COLOR_W, COLOR_H, COLOR_F)
-    cp = cs.add_video_stream(cv)
+    dp = ds.add_video_stream(_stream(rs, rs.stream.depth, 0, DEPTH_W, DEPTH_H, 2, rs.format.z16, DEPTH_F))
+    cp = cs.add_video_stream(_stream(rs, rs.stream.color, 1, COLOR_W, COLOR_H, 3, rs.format.rgb8, COLOR_F))
     ds.add_read_only_option(rs.option.depth_units, 0.001)
     ext = rs.extrinsics()
     ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [BASELINE_M, 0.0, 0.0]
