@@ -10,9 +10,12 @@ ways wrote the same files, byte for byte, and prints a table of medians; ``--jso
 ``--ceiling`` first measures, in one world, what the drawing costs per frame in CPU seconds: the render with the
 segmentation pass (``FrameGrabber.grab``) and the labelling, encoding and writing (``RecordingWriter.write``), each
 alone; with C cores the frame rate cannot exceed C over their sum, less the fixed costs (the simulation, each
-process's interpreter, world and renderer start, the two warm-up renders per world).
+process's interpreter, world and renderer start, the two warm-up renders per world). With it, each case's line also
+gives the fixed CPU seconds of a recording: its CPU time less its frames times that cost per frame (the serial and
+the parallel arm's medians; the parallel arm's includes each helper's start). CPU seconds depend on the machine's
+load much less than wall time does.
 
-    .venv/bin/python benchmarks/demo_record.py --cases move:5,pick:0,sequence:2 --repeats 3 --ceiling
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/demo_record.py --cases pick:0,push:2,move:5,sequence:2 --ceiling
 """
 
 from __future__ import annotations
@@ -139,7 +142,7 @@ def main() -> int:
     from viewil_sim.human_render import available_cores
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--cases", default="move:5,pick:0,sequence:2", help="task:clutter, comma-separated")
+    ap.add_argument("--cases", default="pick:0,push:2,move:5,sequence:2", help="task:clutter, comma-separated")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
@@ -161,6 +164,7 @@ def main() -> int:
         flush=True,
     )
     summary: dict[str, Any] = {"cases": [], "load_average_start": os.getloadavg()[0]}
+    per = None
     if args.ceiling:
         c = ceiling(args, *cases[0])
         per = c["grab_ms"] + c["write_ms"] + c["simulate_ms_per_frame"]
@@ -176,7 +180,7 @@ def main() -> int:
     try:
         print(
             f"{'task':>9} {'clutter':>7} {'frames':>6} {'serial fps':>10} {'parallel fps':>12} {'speed-up':>8} "
-            f"{'cpu ms/frame s|p':>17} {'identical':>9}  split (last parallel run)",
+            f"{'cpu ms/frame s|p':>17} {'fixed cpu s s|p':>15} {'identical':>9}  split (last parallel run)",
             flush=True,
         )
         for task, clutter in cases:
@@ -193,9 +197,11 @@ def main() -> int:
             p_fps = statistics.median(x["fps"] for x in runs["parallel"])
             s_cpu = statistics.median(x["cpu_ms_per_frame"] for x in runs["serial"])
             p_cpu = statistics.median(x["cpu_ms_per_frame"] for x in runs["parallel"])
+            frames = runs["serial"][0]["frames"]
+            fixed = "" if per is None else f"{frames * (s_cpu - per) / 1e3:.2f}|{frames * (p_cpu - per) / 1e3:.2f}"
             print(
-                f"{task:>9} {clutter:>7} {runs['serial'][0]['frames']:>6} {s_fps:>10.1f} {p_fps:>12.1f} "
-                f"{p_fps / s_fps:>7.2f}x {s_cpu:>8.0f}|{p_cpu:<8.0f} {identical!s:>9}  {split.last}",
+                f"{task:>9} {clutter:>7} {frames:>6} {s_fps:>10.1f} {p_fps:>12.1f} "
+                f"{p_fps / s_fps:>7.2f}x {s_cpu:>8.0f}|{p_cpu:<8.0f} {fixed:>15} {identical!s:>9}  {split.last}",
                 flush=True,
             )
             summary["cases"].append(

@@ -7,7 +7,12 @@ views). Reports per task and arm: success, mean rollouts, how often the vision g
 simulator's holding (camera arm, every rollout), occluded views, and the median rollout wall time of each arm
 with their ratio (issue 12's targets: agreement >= 98%, camera rollout <= 2x a state rollout).
 
+``--baseline-params JSON`` adds a third arm, ``camera-baseline``: the camera arm again on a second robot with those
+parameters over ``--robot-params`` (e.g. the detailed visuals, ``{"arm_visual_cell_m": 0, "floor_tile_m": 0,
+"camera_layers": false}``), trial after trial with the others, so before and after are timed under the same load.
+
     .venv/bin/python benchmarks/vision_grasp.py --recordings /tmp/vp50 --n 10 [--explorer viewil] [--robot-params JSON]
+        [--baseline-params JSON]
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from view_core.video_prior import recording_task
 ARMS: dict[str, dict[str, Any]] = {
     "state": {"observer": "state", "reward_unit": "m"},
     "camera": {"observer": "camera", "reward_unit": "px"},
+    "camera-baseline": {"observer": "camera", "reward_unit": "px"},
 }
 VIDEO = {"prior": "video", "noise_model": "none", "noise_std_m": 0.0, "object_noise_std_m": 0.0}
 
@@ -82,6 +88,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="JSON",
         help='the robot\'s parameters, e.g. \'{"image_width_px": 160, "image_height_px": 120}\'',
     )
+    parser.add_argument(
+        "--baseline-params",
+        type=json.loads,
+        default=None,
+        metavar="JSON",
+        help="also run the camera arm on a robot with these parameters over --robot-params (arm camera-baseline)",
+    )
     parser.add_argument("--json", action="store_true", help="end with one JSON line")
     args = parser.parse_args(argv)
     if not args.recordings.is_dir():
@@ -90,26 +103,32 @@ def main(argv: list[str] | None = None) -> int:
     if not folders:
         parser.error(f"--recordings: no recording folders (with a scene.json) in {args.recordings}")
     registry = Registry()
-    robot = registry.create("robots", "pybullet-panda", **args.robot_params)
-    demos = DemoCache()
+    params = {"camera": args.robot_params, "state": args.robot_params}
+    if args.baseline_params is not None:
+        params["camera-baseline"] = {**args.robot_params, **args.baseline_params}
+    robots = {arm: registry.create("robots", "pybullet-panda", **p) for arm, p in params.items()}
+    demos = {arm: DemoCache() for arm in params}
     results: list[tuple[str, str, TrialResult]] = []
     t0 = time.perf_counter()
     try:
         for folder in folders:
             task = recording_task(folder)
-            for arm, fields in ARMS.items():
+            mine = [arm for arm in ARMS if arm in robots]
+            for arm in mine:
                 config = LearnConfig(
                     task=task,
                     explorer=args.explorer,
                     video=str(folder),
-                    robot_params=args.robot_params,
+                    robot_params=params[arm],
                     **VIDEO,
-                    **fields,
+                    **ARMS[arm],
                 )
-                results.append((task, arm, run_trial(config, 0, registry=registry, robot=robot, demos=demos)))
-            sys.stderr.write(f"{folder.name}: {' '.join(str(r.rollouts) for _, _, r in results[-2:])}\n")
+                robot = robots[arm]
+                results.append((task, arm, run_trial(config, 0, registry=registry, robot=robot, demos=demos[arm])))
+            sys.stderr.write(f"{folder.name}: {' '.join(str(r.rollouts) for _, _, r in results[-len(mine) :])}\n")
     finally:
-        robot.close()
+        for robot in robots.values():
+            robot.close()
     rows = summarise(results)
     by = {(r["task"], r["arm"]): r for r in rows}
     print(f"{len(folders)} recordings, explorer {args.explorer}, {time.perf_counter() - t0:.0f} s")
@@ -117,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         state = by.get((r["task"], "state"))
-        ratio = r["median_rollout_ms"] / state["median_rollout_ms"] if state and r["arm"] == "camera" else None
+        ratio = r["median_rollout_ms"] / state["median_rollout_ms"] if state and r["arm"] != "state" else None
         agree = "" if r["agreement"] is None else f"{100 * r['agreement']:.1f}% ({r['disagreements']}/{r['rollouts']})"
         print(
             f"| {r['task']} | {r['arm']} | {100 * r['success']:.0f}% | {r['mean_rollouts']:.1f} | {agree} | "

@@ -28,6 +28,7 @@ __all__ = [
     "Prior",
     "Demonstration",
     "Scene",
+    "SceneObject",
     "TaskSpec",
     "TaskKind",
     "Plan",
@@ -233,14 +234,60 @@ class Prior:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SceneObject:
+    """One more object on the table than the manipulated one, as a person set it up: a distractor, or another
+    sub-task's target (``role`` "target": a cup like the first).
+
+    shape and size_m: "box" (dx, dy, dz), "cylinder" (radius, height) or "sphere" (radius,), metres;
+    rgba: (4,) in [0, 1]; position_m: (3,) its centre standing on the table, metres, base frame; yaw_rad about z.
+    """
+
+    name: str
+    shape: Literal["box", "cylinder", "sphere"]
+    size_m: tuple[float, ...]
+    rgba: tuple[float, float, float, float]
+    position_m: np.ndarray
+    yaw_rad: float = 0.0
+    role: Literal["distractor", "target"] = "distractor"
+
+    def __post_init__(self) -> None:
+        where = f"SceneObject({self.name!r})"
+        sizes = {"box": 3, "cylinder": 2, "sphere": 1}
+        if self.shape not in sizes:
+            raise ShapeError(f"{where}.shape: expected one of box, cylinder, sphere; got {self.shape!r}")
+        if self.role not in ("distractor", "target"):
+            raise ShapeError(f"{where}.role: expected distractor or target; got {self.role!r}")
+        size = tuple(float(v) for v in self.size_m)
+        if len(size) != sizes[self.shape] or not all(np.isfinite(v) and v > 0 for v in size):
+            raise ShapeError(f"{where}.size_m: a {self.shape} takes {sizes[self.shape]} positive sizes, got {size}")
+        rgba = tuple(float(v) for v in self.rgba)
+        if len(rgba) != 4 or not all(0.0 <= v <= 1.0 for v in rgba):
+            raise ShapeError(f"{where}.rgba: expected 4 numbers in [0, 1], got {rgba}")
+        if not np.isfinite(self.yaw_rad):
+            raise ShapeError(f"{where}.yaw_rad: expected a finite number, got {self.yaw_rad!r}")
+        object.__setattr__(self, "size_m", size)
+        object.__setattr__(self, "rgba", rgba)
+        object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
+        object.__setattr__(self, "position_m", as_array(f"{where}.position_m", self.position_m, (3,)))
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scene:
-    """Where things are before a rollout. object_position_m: (3,) the object's base position, metres."""
+    """Where things are before a rollout. object_position_m: (3,) the manipulated object's base position, metres;
+    others: every other object on the table (default none). A simulated world builds them all; a real arm, which
+    cannot place objects, ignores ``others``.
+    """
 
     object_position_m: np.ndarray
     object_yaw_rad: float = 0.0
+    others: tuple[SceneObject, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "object_position_m", as_array("Scene.object_position_m", self.object_position_m, (3,)))
+        others = tuple(self.others)
+        if not all(isinstance(o, SceneObject) for o in others):
+            raise ShapeError("Scene.others: expected SceneObject items")
+        object.__setattr__(self, "others", others)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -15,7 +15,8 @@ simulated recording, ``truth.json`` (the demonstrator's true motion: evaluation 
 What reads ``truth.json`` and why: the judge's goal (``TaskSpec.goal_m``: where the tagged object ended) and the
 evaluation fields ``keyframes`` / ``true_waypoints_m`` (the wrist's script corners, robot-equivalent) of the
 ``Demonstration``; with "video-truth" also the prior. The video prior, the rewards and the explorers never see it.
-The simulated robot's reset takes the first target's start pose from ``scene.json`` (``scene_from_json``).
+The simulated robot's reset takes the first target's start pose from ``scene.json`` and every other object there
+(distractors, a sequence's second target) as ``Scene.others`` (``scene_from_json``).
 
 A trial with ``prior`` "video" or "video-truth" and no ``LearnConfig.video`` records its own demonstration
 (``HumanDemo(task, clutter, seed)``) through its robot's ``HumanDemoRecorder``, into a ``RecordingCache``: a
@@ -39,7 +40,17 @@ import numpy as np
 
 from view_core.demo_record import HumanDemo, HumanDemoRecorder
 from view_core.errors import ConfigError, RecordingError
-from view_core.model import Camera, Demonstration, ObjectTrack, Prior, Scene, TaskKind, TaskSpec, Trajectory
+from view_core.model import (
+    Camera,
+    Demonstration,
+    ObjectTrack,
+    Prior,
+    Scene,
+    SceneObject,
+    TaskKind,
+    TaskSpec,
+    Trajectory,
+)
 
 __all__ = [
     "SCENE_FILE",
@@ -56,6 +67,8 @@ __all__ = [
 SCENE_FILE = "scene.json"
 TRUTH_FILE = "truth.json"
 VideoPriorKind = Literal["video", "video-truth"]
+#: how many sizes each shape of ``scene.json`` takes (``SceneObject``)
+_SIZES = {"box": 3, "cylinder": 2, "sphere": 1}
 
 
 def _load_json(file: Path, what: str) -> dict[str, Any]:
@@ -94,7 +107,7 @@ def _target(file: Path, data: dict[str, Any]) -> dict[str, Any]:
 
 def scene_from_json(path: str | Path) -> Scene:
     """The ``Scene`` a simulated robot's reset takes from ``scene.json`` (a file, or the recording folder holding
-    it): the start position and yaw of the first object in its ``targets``.
+    it): the start position and yaw of the first object in its ``targets``, and every other object in ``others``.
     """
     file = Path(path)
     if file.is_dir():
@@ -105,7 +118,38 @@ def scene_from_json(path: str | Path) -> Scene:
     if isinstance(yaw, bool) or not isinstance(yaw, int | float) or not np.isfinite(yaw):
         raise RecordingError(f"objects[{obj['name']!r}].yaw_rad: expected a finite number, got {yaw!r}", path=file)
     position = _vector(file, f"objects[{obj['name']!r}].position_m", obj.get("position_m"), (3,))
-    return Scene(object_position_m=position, object_yaw_rad=float(yaw))
+    others = tuple(_scene_object(file, o) for o in data["objects"] if o is not obj)
+    return Scene(object_position_m=position, object_yaw_rad=float(yaw), others=others)
+
+
+def _scene_object(file: Path, obj: Any) -> SceneObject:
+    """One entry of ``objects`` other than the first target, checked (errors name the entry and the field)."""
+    if not isinstance(obj, dict) or not isinstance(obj.get("name"), str):
+        raise RecordingError(f"objects: expected objects with a string `name`, got {obj!r}", path=file)
+    where = f"objects[{obj['name']!r}]"
+    shape, role = obj.get("shape"), obj.get("role", "distractor")
+    if shape not in _SIZES:
+        raise RecordingError(f"{where}.shape: expected one of box, cylinder, sphere; got {shape!r}", path=file)
+    if role not in ("distractor", "target"):
+        raise RecordingError(f"{where}.role: expected distractor or target; got {role!r}", path=file)
+    size = _vector(file, f"{where}.size_m", obj.get("size_m"), (_SIZES[shape],))
+    if not np.all(size > 0):
+        raise RecordingError(f"{where}.size_m: expected positive sizes, got {size.tolist()}", path=file)
+    rgba = _vector(file, f"{where}.rgba", obj.get("rgba"), (4,))
+    if not np.all((rgba >= 0) & (rgba <= 1)):
+        raise RecordingError(f"{where}.rgba: expected numbers in [0, 1], got {rgba.tolist()}", path=file)
+    yaw = obj.get("yaw_rad", 0.0)
+    if isinstance(yaw, bool) or not isinstance(yaw, int | float) or not np.isfinite(yaw):
+        raise RecordingError(f"{where}.yaw_rad: expected a finite number, got {yaw!r}", path=file)
+    return SceneObject(
+        name=obj["name"],
+        shape=shape,
+        size_m=tuple(float(v) for v in size),
+        rgba=(float(rgba[0]), float(rgba[1]), float(rgba[2]), float(rgba[3])),
+        position_m=_vector(file, f"{where}.position_m", obj.get("position_m"), (3,)),
+        yaw_rad=float(yaw),
+        role=role,
+    )
 
 
 def recording_task(path: str | Path) -> str:

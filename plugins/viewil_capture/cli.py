@@ -5,7 +5,7 @@
 - ``recording import realsense SRC.db3|.bag --out DIR [--extrinsics FILE] [--hole-filling 0|1|2|none]``
 - ``recording show DIR [--out OUT.mp4|OUT.png] [--frames ...] [--hand-detector ...] [--object-detector ...]``
 - ``calibrate DIR (--board-pose FILE | --tcp-poses FILE) [--board SX,SY,SQ,MK[,DICT]] [--frames ...] [--also DIR]``
-- ``palette pick DIR --frame I --object NAME (--mask MASK.png | --points U,V ...) --palette FILE.json``
+- ``palette pick DIR --frame I --object NAME (--mask MASK.png | --points U,V ... | --click) --palette FILE.json``
 """
 
 from __future__ import annotations
@@ -292,15 +292,33 @@ def _cmd_pick(args: argparse.Namespace) -> int:
         mask = cv2.imread(args.mask, cv2.IMREAD_UNCHANGED)
         if mask is None:
             raise ConfigError(f"--mask {args.mask}: not an image", key="mask")
-    pixels = picked_pixels(rgb, mask=mask, points=args.points, radius_px=args.radius_px)
-    hsv = pick_hsv(pixels, margin=args.margin, trim=args.trim)
+    if args.click:
+        from viewil_capture.palette_click import ClickPicker, pick_by_clicking
+
+        picker = ClickPicker(
+            rgb=rgb,
+            name=args.object,
+            palette_path=args.palette,
+            append=args.append,
+            radius_px=args.radius_px,
+            margin=args.margin,
+            trim=args.trim,
+        )
+        picked = pick_by_clicking(picker)
+        if picked is None:
+            sys.stdout.write(f"{args.object}: cancelled; {args.palette} is unchanged\n")
+            return 1
+        hsv, source = picked, f"{len(picker.points)} clicked points"
+    else:
+        pixels = picked_pixels(rgb, mask=mask, points=args.points, radius_px=args.radius_px)
+        hsv, source = pick_hsv(pixels, margin=args.margin, trim=args.trim), f"{pixels.shape[0]} pixels"
     merge_palette(args.palette, args.object, hsv, append=args.append)
-    sys.stdout.write(f"{args.object}: hsv {list(hsv)} from {pixels.shape[0]} pixels -> {args.palette}\n")
+    sys.stdout.write(f"{args.object}: hsv {list(hsv)} from {source} -> {args.palette}\n")
     return 0
 
 
 def add_palette_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``palette pick`` (HSV ranges from a mask or points) to ``viewil``'s subcommands."""
+    """Add ``palette pick`` (HSV ranges from a mask, points or clicks) to ``viewil``'s subcommands."""
     parser: argparse.ArgumentParser = subparsers.add_parser("palette", help="make palette files for the color detector")
     psub = parser.add_subparsers(dest="palette_command", required=True)
     pick = psub.add_parser(
@@ -308,7 +326,8 @@ def add_palette_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="an object's HSV range from picked pixels of a frame, merged into a palette file",
         description="Pick an object's pixels in one frame (a mask PNG, or points with a square around each), "
         "take their HSV range with a margin, and set it as the object's range in the palette (created if absent). "
-        "The merged palette is checked by the color detector (no overlaps) before it is written.",
+        "The merged palette is checked by the color detector (no overlaps) before it is written. With --click the "
+        "points are clicked in a window that previews what the detector finds with the range so far.",
     )
     pick.add_argument("dir", metavar="DIR", help="the recording folder")
     pick.add_argument("--frame", type=int, required=True, help="the frame index")
@@ -316,6 +335,12 @@ def add_palette_parser(subparsers: Any) -> argparse.ArgumentParser:
     where = pick.add_mutually_exclusive_group(required=True)
     where.add_argument("--mask", metavar="MASK.png", help="a PNG the frame's size, non-zero on the object")
     where.add_argument("--points", type=_point_arg, nargs="+", metavar="U,V", help="pixels on the object")
+    where.add_argument(
+        "--click",
+        action="store_true",
+        help="click on the object in a window, with a live preview of the color detector's detections (needs a "
+        "display); enter saves, escape cancels",
+    )
     pick.add_argument("--radius-px", type=int, default=2, help="--points: the square's half-size (2: 5 x 5)")
     pick.add_argument("--palette", required=True, metavar="FILE.json", help="the palette to write or merge into")
     pick.add_argument("--margin", type=_triple_arg, default=(4, 40, 40), help="widening H,S,V (4,40,40)")

@@ -33,7 +33,15 @@ import numpy as np
 from view_core.errors import ConfigError, ShapeError
 from view_core.registry import Registry
 
-__all__ = ["HsvRange", "picked_pixels", "pick_hsv", "merge_palette", "MIN_SATURATION", "DEFAULT_MARGIN"]
+__all__ = [
+    "HsvRange",
+    "picked_pixels",
+    "pick_hsv",
+    "merged_palette",
+    "merge_palette",
+    "MIN_SATURATION",
+    "DEFAULT_MARGIN",
+]
 
 HsvRange = tuple[int, int, int, int, int, int]
 #: picks greyer than this (median S) have no usable hue
@@ -140,11 +148,9 @@ def _read_palette(path: Path) -> dict[str, Any]:
     return data
 
 
-def merge_palette(
-    path: str | Path, name: str, hsv_range: HsvRange, *, append: bool = False, registry: Registry | None = None
-) -> dict[str, Any]:
-    """Set (or, with ``append``, extend) object ``name``'s ranges in the palette at ``path`` (created when absent;
-    JSON only), checked by the ``color`` detector before the file is replaced. Returns the palette written.
+def merged_palette(path: str | Path, name: str, hsv_range: HsvRange, *, append: bool = False) -> dict[str, Any]:
+    """The palette at ``path`` (empty when absent) with object ``name``'s ranges set to ``hsv_range`` (``append``:
+    extended by it). Nothing is written or checked: ``merge_palette`` does both.
     """
     p = Path(path)
     if p.suffix.lower() != ".json":
@@ -158,6 +164,17 @@ def merge_palette(
     objects[name] = {"hsv": ranges}
     data.setdefault("format", PALETTE_FORMAT)
     data.setdefault("version", PALETTE_VERSION)
+    return data
+
+
+def merge_palette(
+    path: str | Path, name: str, hsv_range: HsvRange, *, append: bool = False, registry: Registry | None = None
+) -> dict[str, Any]:
+    """Set (or, with ``append``, extend) object ``name``'s ranges in the palette at ``path`` (created when absent;
+    JSON only), checked by the ``color`` detector before the file is replaced. Returns the palette written.
+    """
+    p = Path(path)
+    data = merged_palette(p, name, hsv_range, append=append)
     tmp = p.with_name(p.name + ".tmp.json")
     tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     try:  # the color detector reads and checks the palette (ranges, overlaps) when it is constructed

@@ -23,7 +23,7 @@ import msgpack
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, ValidationError, model_validator
 
-from view_core.model import Camera, Plan, RolloutResult, Scene
+from view_core.model import Camera, Plan, RolloutResult, Scene, SceneObject
 from viewil_robot.config import ID_PATTERN
 from viewil_robot.errors import WireError
 from viewil_robot.limits import MAX_PLAN_WAYPOINTS, Limits
@@ -47,6 +47,7 @@ __all__ = [
     "rollout_to_wire",
     "PlanMsg",
     "SceneMsg",
+    "SceneObjectMsg",
     "CameraMsg",
     "RolloutMsg",
     "InfoRequest",
@@ -258,15 +259,60 @@ class PlanMsg(BaseModel):
         return Plan(positions_m=self.positions_m, gripper=self.gripper, index=np.asarray(self.index, dtype=np.int64))
 
 
+#: at most this many other objects travel with a scene
+MAX_SCENE_OBJECTS = 64
+_SIZES = {"box": 3, "cylinder": 2, "sphere": 1}
+Unit = Annotated[float, Field(ge=0.0, le=1.0)]
+Size = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+
+class SceneObjectMsg(BaseModel):
+    """A ``view_core.model.SceneObject``: size_m per its shape, metres; rgba in [0, 1]; position_m (3,) float64."""
+
+    model_config = Msg.model_config
+    name: Text
+    shape: Literal["box", "cylinder", "sphere"]
+    size_m: list[Size] = Field(min_length=1, max_length=3)
+    rgba: list[Unit] = Field(min_length=4, max_length=4)
+    position_m: Vec3
+    yaw_rad: Finite = 0.0
+    role: Literal["distractor", "target"] = "distractor"
+
+    @model_validator(mode="after")
+    def _sizes(self) -> SceneObjectMsg:
+        if len(self.size_m) != _SIZES[self.shape]:
+            raise ValueError(f"size_m: a {self.shape} takes {_SIZES[self.shape]} sizes, got {len(self.size_m)}")
+        return self
+
+    def to_object(self) -> SceneObject:
+        r, g, b, a = self.rgba
+        return SceneObject(
+            name=self.name,
+            shape=self.shape,
+            size_m=tuple(self.size_m),
+            rgba=(r, g, b, a),
+            position_m=self.position_m,
+            yaw_rad=self.yaw_rad,
+            role=self.role,
+        )
+
+
 class SceneMsg(BaseModel):
-    """A ``view_core.model.Scene``: object_position_m (3,) float64 metres, object_yaw_rad."""
+    """A ``view_core.model.Scene``: object_position_m (3,) float64 metres, object_yaw_rad, and ``others`` (absent
+    when there are none, so such a scene is the message it was before others travelled; a real arm ignores them).
+    """
 
     model_config = Msg.model_config
     object_position_m: Vec3
     object_yaw_rad: Finite = 0.0
+    others: list[SceneObjectMsg] = Field(default_factory=list, max_length=MAX_SCENE_OBJECTS)
 
     def to_scene(self) -> Scene:
-        return Scene(object_position_m=self.object_position_m, object_yaw_rad=self.object_yaw_rad)
+        return Scene(
+            object_position_m=self.object_position_m,
+            object_yaw_rad=self.object_yaw_rad,
+            others=tuple(o.to_object() for o in self.others),
+        )
 
 
 class CameraMsg(BaseModel):
@@ -563,10 +609,24 @@ def plan_to_wire(plan: Plan) -> dict[str, Any]:
 
 
 def scene_to_wire(scene: Scene) -> dict[str, Any]:
-    return {
+    out: dict[str, Any] = {
         "object_position_m": array_to_wire(np.asarray(scene.object_position_m, dtype=np.float64)),
         "object_yaw_rad": float(scene.object_yaw_rad),
     }
+    if scene.others:
+        out["others"] = [
+            {
+                "name": o.name,
+                "shape": o.shape,
+                "size_m": [float(v) for v in o.size_m],
+                "rgba": [float(v) for v in o.rgba],
+                "position_m": array_to_wire(np.asarray(o.position_m, dtype=np.float64)),
+                "yaw_rad": float(o.yaw_rad),
+                "role": o.role,
+            }
+            for o in scene.others
+        ]
+    return out
 
 
 def camera_to_wire(camera: Camera) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from view_core.errors import ShapeError
-from view_core.model import Camera
+from view_core.model import Camera, SceneObject
 from viewil_sim.cup import CupSpec
 
 __all__ = [
@@ -32,6 +32,7 @@ __all__ = [
     "place_distractors",
     "path_distance",
     "load",
+    "object_spec",
 ]
 
 #: rgba per palette label (viewil_vision's DEFAULT_PALETTE: HSV hue on OpenCV's scale in brackets)
@@ -191,8 +192,36 @@ def place_distractors(
     return placed
 
 
-def load(client: Any, spec: ObjectSpec, folder: Path, *, cup: CupSpec | None = None) -> int:
-    """Build ``spec`` in ``client``; a cylinder target uses ``cup``'s calibrated URDF (written into ``folder``)."""
+def object_spec(obj: SceneObject) -> ObjectSpec:
+    """The ``ObjectSpec`` that builds a ``Scene``'s other object (its label is its name: a robot's world draws it,
+    no detector is told what it is).
+    """
+    x, y, z = (float(v) for v in obj.position_m)
+    return ObjectSpec(
+        name=obj.name,
+        label=obj.name,
+        shape=obj.shape,
+        size_m=obj.size_m,
+        rgba=obj.rgba,
+        position_m=(x, y, z),
+        yaw_rad=obj.yaw_rad,
+        role=obj.role,
+    )
+
+
+def load(
+    client: Any,
+    spec: ObjectSpec,
+    folder: Path,
+    *,
+    cup: CupSpec | None = None,
+    shapes: dict[tuple[Any, ...], tuple[int, int]] | None = None,
+) -> int:
+    """Build ``spec`` in ``client``; a cylinder target uses ``cup``'s calibrated URDF (written into ``folder``).
+
+    ``shapes``: the collision and visual shapes ``client`` already holds, by (shape, size, rgba), filled as they are
+    made: pybullet keeps a created shape until the client closes, so a world re-built at every reset reuses them.
+    """
     pos = [float(v) for v in spec.position_m]
     orn = client.getQuaternionFromEuler([0.0, 0.0, float(spec.yaw_rad)])
     if spec.role == "target":
@@ -204,6 +233,25 @@ def load(client: Any, spec: ObjectSpec, folder: Path, *, cup: CupSpec | None = N
         urdf.write_text(tinted.urdf(), encoding="utf-8")
         pos[2] += 0.001  # the convex hull's margin: see stage._SPAWN_CLEARANCE_M
         return int(client.loadURDF(str(urdf), pos, orn))
+    key = (spec.shape, tuple(spec.size_m), tuple(spec.rgba))
+    if shapes is not None and key in shapes:
+        col, vis = shapes[key]
+    else:
+        col, vis = _shapes(client, spec)
+        if shapes is not None:
+            shapes[key] = (col, vis)
+    return int(
+        client.createMultiBody(
+            baseMass=_DISTRACTOR_MASS_KG,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=pos,
+            baseOrientation=orn,
+        )
+    )
+
+
+def _shapes(client: Any, spec: ObjectSpec) -> tuple[int, int]:
     if spec.shape == "box":
         half = [v / 2.0 for v in spec.size_m]
         col = client.createCollisionShape(client.GEOM_BOX, halfExtents=half)
@@ -216,12 +264,4 @@ def load(client: Any, spec: ObjectSpec, folder: Path, *, cup: CupSpec | None = N
         (r,) = spec.size_m
         col = client.createCollisionShape(client.GEOM_SPHERE, radius=r)
         vis = client.createVisualShape(client.GEOM_SPHERE, radius=r, rgbaColor=spec.rgba)
-    return int(
-        client.createMultiBody(
-            baseMass=_DISTRACTOR_MASS_KG,
-            baseCollisionShapeIndex=col,
-            baseVisualShapeIndex=vis,
-            basePosition=pos,
-            baseOrientation=orn,
-        )
-    )
+    return int(col), int(vis)

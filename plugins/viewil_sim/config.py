@@ -57,6 +57,15 @@ class SimConfig(Params):
     camera_eye_m: Vec3 = Field((1.25, 0.0, 0.80), description="camera position, base frame")
     camera_target_m: Vec3 = Field((0.5, 0.0, 0.12), description="point the camera looks at, base frame")
     render_hz: float = Field(10.0, gt=0, description="frame rate of execute(render=True)")
+    arm_visual_cell_m: float = Field(
+        0.012, ge=0, le=0.05, description="the robot camera draws the arm simplified to this cell (0: as pybullet_data)"
+    )
+    camera_layers: bool = Field(
+        True, description="the tiny renderer draws the still table and floor once, the arm and cup every view"
+    )
+    floor_tile_m: float = Field(
+        0.25, ge=0, le=10.0, description="the robot camera draws the floor tiles it can see, this size (0: all of it)"
+    )
     renderer: Literal["tiny", "auto", "egl"] = Field(
         "tiny",
         description="the robot camera's renderer: tiny (CPU), egl (pybullet's EGL plugin), auto (EGL where it loads)",

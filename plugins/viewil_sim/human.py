@@ -31,12 +31,13 @@ every physics step its pose is set to the wrist's plus that offset and its veloc
 constraint, tried first, lagged ~1 cm behind a lift). It moves exactly with the hand from grasp to release, and its
 physics takes over again at the release (it settles on the table). ``contact`` is true exactly while it is held.
 
-Rendering: ``viewil_sim.renderer`` (EGL where it loads, else the tiny renderer with a warning), with the
-body-and-link segmentation mask. A recording is made in two steps: ``HumanWorld.simulate`` runs the physics and
-keeps, per frame, every body's pose vector (``viewil_sim.poses``); then the frames are drawn from those vectors,
-labelled, encoded and written, in this process (``workers=1``) or shared with helper processes that rebuild the
-same world (``viewil_sim.human_render``), one per core by default where the recording is long enough to pay for
-them. Both ways write the same bytes. In each process one background thread encodes while the next frame renders.
+Rendering: ``viewil_sim.renderer`` (EGL where it loads, its shadow map ``SHADOW_MAP_PX`` texels a side; else the
+tiny renderer with a warning), with the body-and-link segmentation mask. A recording is made in two steps:
+``HumanWorld.simulate`` runs the physics and keeps, per frame, every body's pose vector (``viewil_sim.poses``);
+then the frames are drawn from those vectors, labelled, encoded and written, in this process (``workers=1``) or
+shared with helper processes that rebuild the same world (``viewil_sim.human_render``), one per core by default
+where the recording is long enough to pay for them. Both ways write the same bytes. In each process one
+background thread encodes while the next frame renders.
 """
 
 from __future__ import annotations
@@ -111,6 +112,9 @@ SEQUENCE_CLEARANCE_M = 0.10
 #: the second target of ``sequence`` (a cup-sized cylinder in the palette's blue)
 SECOND_TARGET = "blue"
 MAX_CLUTTER = 12
+#: the EGL renderer's shadow map, texels a side (``viewil_sim.renderer``; the plugin's own is 4096): ~18 ms less
+#: CPU per 640 x 480 frame, shadows still cast, softer (docs/decisions.md, demo_record.shadow_map_px)
+SHADOW_MAP_PX = 1024
 
 
 @dataclass
@@ -370,6 +374,7 @@ def record_human(
         try:
             world = HumanWorld(cfg, rig, demo, renderer)
             try:
+                world.grabber.warm_up()  # before world_key: the first frame makes the EGL shadow map
                 truth, poses = world.simulate(per, fps)
                 finite = np.isfinite(poses).all(axis=1)
                 if not finite.all():
@@ -383,6 +388,7 @@ def record_human(
                     "clutter": int(clutter),
                     "fps": float(fps),
                     "renderer": world.grabber.kind,
+                    "shadow_map_px": world.grabber.shadow_map_px_drawn,  # None: the renderer's own (or none)
                     "truth": TRUTH_FILE,
                     "scene": SCENE_FILE,
                 }
@@ -396,7 +402,7 @@ def record_human(
                     )
                     draw_frames(world, recording, start=0, times_s=times_s, poses=poses)
                 else:
-                    chunks = make_chunks(times_s, poses, chunk_frames)
+                    chunks = make_chunks(times_s, poses, chunk_frames, processes=n)
                     key = world_key(world, fingerprint=demo.fingerprint(), config_json=cfg.model_dump_json())
                     pool.run(chunks, expected=key, provenance=provenance, world=world if draw_in_main else None)
                     merge_parts(out / PARTS_DIR, len(chunks), out)
@@ -447,7 +453,7 @@ class HumanWorld:
         c = self.client = BulletClient(connection_mode=pybullet.DIRECT)
         try:
             # first: the EGL plugin draws only the bodies loaded after it
-            self.grabber = FrameGrabber(client=c, rig=rig, choice=renderer)
+            self.grabber = FrameGrabber(client=c, rig=rig, choice=renderer, shadow_map_px=SHADOW_MAP_PX)
             c.setAdditionalSearchPath(pybullet_data.getDataPath())
             c.setGravity(0.0, 0.0, -9.81)
             c.setTimeStep(TIME_STEP_S)

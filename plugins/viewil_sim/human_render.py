@@ -83,14 +83,15 @@ PNG_COMPRESSION = 1
 #: chunks a helper holds at once (the one it draws and the next), so that it never waits for the simulating
 #: process, whose thread answering it may wait for the GIL behind a render (~50 ms)
 _PREFETCH = 2
-#: a helper's start in CPU seconds: interpreter and imports (~0.5-0.8 s on the 2-core machine), its world and EGL
-#: (~0.3-0.6 s), the two warm-up frames (~0.4-0.6 s); it was ready 0.9-2.5 s after its spawn (2026-12-21)
-WORKER_START_S = 1.5
+#: a helper's start in CPU seconds: interpreter and imports (~0.4 s on the 2-core machine), its world and EGL
+#: (~0.5 s), the two warm-up frames at an eighth of the size (~0.08 s): 0.97-0.99 s to ready (2026-12-21, with the
+#: 1024-texel shadow map; 1.2-1.5 s before it)
+WORKER_START_S = 1.0
 #: what drawing and writing one frame costs with EGL on llvmpipe, for ``auto_workers``: a fixed part and a part per
-#: pixel (2-core machine, 2026-12-21: 25-27 ms at 64 x 48; 60-115 ms at 640 x 480 with the segmentation and PNGs,
-#: as busy as the host was)
-FRAME_FIXED_S = 0.025
-FRAME_PER_PIXEL_S = 1.6e-7
+#: pixel (2-core machine, 2026-12-21, the 1024-texel shadow map: ~7 ms at 64 x 48; ~54 ms of CPU at 640 x 480 with
+#: the segmentation and PNGs: grab ~40, write ~14)
+FRAME_FIXED_S = 0.007
+FRAME_PER_PIXEL_S = 1.5e-7
 log = logging.getLogger("viewil_sim.human_render")
 #: a helper that reports nothing for this long is taken for hung
 _STALL_S = 300.0
@@ -127,9 +128,12 @@ class RenderWorld(Protocol):
 
 
 def world_key(world: RenderWorld, *, fingerprint: str, config_json: str) -> dict[str, Any]:
-    """What must be equal between the simulating process's world and a helper's for their frames to be alike."""
+    """What must be equal between the simulating process's world and a helper's for their frames to be alike
+    (after ``FrameGrabber.warm_up``, whose first frame makes the EGL shadow map).
+    """
     return {
         "renderer": world.grabber.kind,
+        "shadow_map_px": world.grabber.shadow_map_px_drawn,
         "config": config_json,
         "plan": fingerprint,
         "layout": world.layout.to_json(),
@@ -176,14 +180,26 @@ class Chunk:
         return cls(index=int(data["index"]), start=int(data["start"]), times_s=times, poses=poses)
 
 
-def make_chunks(times_s: np.ndarray, poses: np.ndarray, size: int = CHUNK_FRAMES) -> list[Chunk]:
-    """Consecutive chunks of ``size`` frames (the last may be shorter) of times_s (N,) and poses (N, k)."""
+def make_chunks(
+    times_s: np.ndarray, poses: np.ndarray, size: int = CHUNK_FRAMES, *, processes: int | None = None
+) -> list[Chunk]:
+    """Consecutive chunks of ``size`` frames (the last may be shorter) of times_s (N,) and poses (N, k).
+
+    processes: how many processes draw them; then the chunks shrink towards the end, each at most the frames
+    left divided by 2 x processes (rounded up), so that the processes finish within about a frame of each other
+    instead of one drawing its last full chunks (a helper holds two) while the others wait.
+    """
     if size < 1:
         raise ValueError(f"chunk size must be >= 1 frame, got {size}")
-    return [
-        Chunk(index=k, start=a, times_s=times_s[a : a + size], poses=poses[a : a + size])
-        for k, a in enumerate(range(0, len(times_s), size))
-    ]
+    if processes is not None and processes < 1:
+        raise ValueError(f"processes must be >= 1, got {processes}")
+    chunks: list[Chunk] = []
+    a, n = 0, len(times_s)
+    while a < n:
+        b = a + (size if processes is None else min(size, -(-(n - a) // (2 * processes))))
+        chunks.append(Chunk(index=len(chunks), start=a, times_s=times_s[a:b], poses=poses[a:b]))
+        a = b
+    return chunks
 
 
 class FrameWriter:

@@ -11,20 +11,30 @@ import math
 import shutil
 import tempfile
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from viewil_sim.camera import CameraRig
+from view_core.model import SceneObject
+from viewil_sim.arm_mesh import write_low_poly_panda
+from viewil_sim.camera import FAR_M, NEAR_M, CameraRig
+from viewil_sim.clutter import load, object_spec
 from viewil_sim.config import TIME_STEP_S, SimConfig
 from viewil_sim.control import Driver
 from viewil_sim.cup import CupSpec, CupState, read_cup
+from viewil_sim.floor import visible_tiles, write_floor
+from viewil_sim.layers import LayeredCamera
 from viewil_sim.panda import PandaArm
 from viewil_sim.renderer import FrameGrabber
 
-__all__ = ["Stage", "ObjectState", "TABLE_HEIGHT_M", "UPRIGHT_DEG"]
+__all__ = ["Stage", "ObjectState", "TABLE_HEIGHT_M", "TABLE_TOP_M", "UPRIGHT_DEG"]
 
 TABLE_HEIGHT_M = 0.625
+#: the table top's rectangle (x0, x1, y0, y1) and height, base frame, metres, as loaded here
+TABLE_TOP_M = (0.0, 1.0, -0.75, 0.75, 0.0)
 #: the cup counts as upright when its axis is within this angle of vertical
 UPRIGHT_DEG = 20.0
 #: below the table top by more than this, the cup has fallen off; above this height it was flung
@@ -53,7 +63,13 @@ class ObjectState:
 
 
 class Stage:
-    """One pybullet world: plane, table, Panda, and the cup (removed and re-loaded at every reset)."""
+    """One pybullet world: plane, table, Panda, the cup and the scene's other objects (removed and re-loaded at
+    every reset).
+
+    What the robot camera draws is cheaper than pybullet_data's models and the same physics: the floor cut to the
+    tiles it can see, the arm's visual meshes simplified, and with the tiny renderer the still floor and table drawn
+    once under the moving arm, cup and other objects (``layers``; a body added to the stage must be tracked there too).
+    """
 
     def __init__(self, cfg: SimConfig, rig: CameraRig) -> None:
         try:
@@ -73,6 +89,7 @@ class Stage:
         # the generated URDF lives as long as the stage: removed by close(), or silently when the stage is collected
         folder = tempfile.mkdtemp(prefix="viewil_sim_")
         self._cleanup = weakref.finalize(self, shutil.rmtree, folder, ignore_errors=True)
+        self._folder = Path(folder)
         self._cup_urdf = str(self.cup_spec.write(folder))
         c = BulletClient(connection_mode=pybullet.DIRECT)
         self.client = c
@@ -81,7 +98,25 @@ class Stage:
         c.setTimeStep(TIME_STEP_S)
         # the EGL plugin draws only the bodies loaded after it: open the renderer first
         self.grabber = FrameGrabber(client=c, rig=rig, choice=cfg.renderer) if cfg.renderer != "tiny" else None
-        c.loadURDF("plane.urdf", [0.0, 0.0, -TABLE_HEIGHT_M])
+        # what the robot camera draws of the floor and the arm; loaded in the same order with the same collision
+        # shapes, so the physics is that of pybullet_data's models (docs/decisions.md#sim.floor_tiles,
+        # docs/decisions.md#sim.arm_visual_cell_m)
+        data = pybullet_data.getDataPath()
+        plane = "plane.urdf"
+        if cfg.floor_tile_m > 0:
+            tiles = visible_tiles(
+                rig.camera,
+                floor_z_m=-TABLE_HEIGHT_M,
+                table_top_m=TABLE_TOP_M,
+                tile_m=cfg.floor_tile_m,
+                near_m=NEAR_M,
+                far_m=FAR_M,
+            )
+            plane = str(write_floor(data, folder, tiles, cfg.floor_tile_m))
+        panda = "franka_panda/panda.urdf"
+        if cfg.arm_visual_cell_m > 0:
+            panda = str(write_low_poly_panda(data, folder, cfg.arm_visual_cell_m))
+        c.loadURDF(plane, [0.0, 0.0, -TABLE_HEIGHT_M])
         self.table = c.loadURDF(
             "table/table.urdf",
             [0.5, 0.0, -TABLE_HEIGHT_M],
@@ -89,11 +124,13 @@ class Stage:
             useFixedBase=True,
         )
         c.changeDynamics(self.table, -1, lateralFriction=cfg.table_friction)
+        # the still layer is drawn now, before the arm and the cup (docs/decisions.md#sim.camera_layers)
+        self.layers = LayeredCamera(c, rig, data_path=data) if self.grabber is None and cfg.camera_layers else None
         lo, hi = c.getAABB(self.table)
         self.table_xy = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-        robot = c.loadURDF(
-            "franka_panda/panda.urdf", [0.0, 0.0, 0.0], useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
-        )
+        robot = c.loadURDF(panda, [0.0, 0.0, 0.0], useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        if self.layers is not None:
+            self.layers.add_arm(panda, robot)
         self.arm = PandaArm(
             c,
             robot,
@@ -106,19 +143,31 @@ class Stage:
             c, self.arm, every=cfg.ik_every_steps, speed_mps=cfg.speed_mps, max_segment_s=cfg.max_segment_s
         )
         self.cup: int | None = None
+        self.others: list[int] = []  # bodies of the scene's other objects, in load order
+        self._shapes: dict[tuple[Any, ...], tuple[int, int]] = {}  # their shapes, kept across resets (clutter.load)
 
-    def place(self, position_m: np.ndarray, yaw_rad: float) -> None:
-        """Arm to the ready pose, and a freshly loaded cup standing on the table at ``position_m``'s x, y.
+    def place(self, position_m: np.ndarray, yaw_rad: float, others: Sequence[SceneObject] = ()) -> None:
+        """Arm to the ready pose, a freshly loaded cup standing on the table at ``position_m``'s x, y, and
+        ``others`` (distractors, another target) loaded fresh where they stood in the recording, dynamic.
 
-        Re-loading (rather than moving) the cup is what makes rollouts history-free: resetting poses alone leaves
-        solver state behind (docs/decisions.md#sim.cup_reload).
+        Re-loading (rather than moving) the objects is what makes rollouts history-free: resetting poses alone
+        leaves solver state behind (docs/decisions.md#sim.cup_reload); the last reset's bodies are all removed,
+        newest first, so the bodies that stay keep their order (docs/decisions.md#sim.scene_others).
         """
         c = self.client
+        for body in reversed(self.others):
+            c.removeBody(body)
+        self.others = []
         if self.cup is not None:
             c.removeBody(self.cup)
         self.arm.reset()
         pos = [float(position_m[0]), float(position_m[1]), self.cfg.cup_rest_z_m + _SPAWN_CLEARANCE_M]
         self.cup = c.loadURDF(self._cup_urdf, pos, c.getQuaternionFromEuler([0.0, 0.0, float(yaw_rad)]))
+        specs = [object_spec(o) for o in others]
+        self.others = [load(c, spec, self._folder, cup=self.cup_spec, shapes=self._shapes) for spec in specs]
+        if self.layers is not None:
+            self.layers.track_cup(self._cup_urdf, self.cup)
+            self.layers.track_others(specs, self.others, self._folder, cup=self.cup_spec)
         self.driver.steps = 0
 
     def cup_state(self) -> CupState:
@@ -165,11 +214,15 @@ class Stage:
         if self.grabber is not None:
             rgb, depth, _ = self.grabber.grab()
             return rgb, depth
+        if self.layers is not None:
+            return self.layers.render()
         return self.rig.render(self.client)
 
     def close(self) -> None:
         if self.grabber is not None:
             self.grabber.close()
+        if self.layers is not None:
+            self.layers.close()
         self.client.disconnect()
         self._cleanup()
 

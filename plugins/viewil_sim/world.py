@@ -85,11 +85,12 @@ class PandaWorld(Robot, Demonstrator, HumanDemoRecorder):
 
     def _place(self, scene: Scene) -> None:
         assert self._stage is not None
-        self._stage.place(scene.object_position_m, scene.object_yaw_rad)
+        self._stage.place(scene.object_position_m, scene.object_yaw_rad, scene.others)
 
     def reset(self, *, seed: int | None = None, scene: Scene | None = None) -> None:
-        """Arm home, fingers open, and a freshly loaded cup standing on the table at ``scene``'s x, y (its z is
-        ignored: the cup always stands on the table) or, without a scene, where the last reset put it.
+        """Arm home, fingers open, a freshly loaded cup standing on the table at ``scene``'s x, y (its z is
+        ignored: the cup always stands on the table) and ``scene.others`` loaded fresh as dynamic bodies where the
+        scene puts them (the last reset's removed) or, without a scene, all where the last reset put them.
 
         ``seed`` is accepted for the Robot interface; nothing here is random, so it changes nothing.
         """

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from view_core.errors import ShapeError
-from view_core.model import Box, Camera, ObjectTrack, Plan, Prior, Trajectory
+from view_core.model import Box, Camera, ObjectTrack, Plan, Prior, Scene, SceneObject, Trajectory
 
 
 def look_at_camera() -> Camera:
@@ -70,3 +70,30 @@ def test_box():
     assert np.allclose(b.clip(np.array([2.0, -1, 1])), [1, 0, 1])
     with pytest.raises(ShapeError, match="below lower"):
         Box(lower=[1, 0], upper=[0, 0])
+
+
+def test_a_scene_has_no_other_objects_unless_given_and_checks_them():
+    assert Scene(object_position_m=[0.5, 0.0, 0.05], object_yaw_rad=0.1).others == ()
+    box = SceneObject(name="b", shape="box", size_m=[0.05, 0.04, 0.03], rgba=[1, 0.5, 0, 1], position_m=[0.4, 0, 0.015])
+    scene = Scene(object_position_m=[0.5, 0.0, 0.05], others=[box])
+    assert scene.others == (box,) and box.size_m == (0.05, 0.04, 0.03) and box.role == "distractor"
+    assert not box.position_m.flags.writeable
+    bad = {
+        "shape": ({"shape": "cone"}, "shape: expected one of box"),
+        "size": ({"size_m": (0.05,)}, "size_m: a box takes 3 positive sizes"),
+        "rgba": ({"rgba": (1.5, 0, 0, 1)}, r"rgba: expected 4 numbers in \[0, 1\]"),
+        "role": ({"role": "prop"}, "role: expected distractor or target"),
+        "position": ({"position_m": [0.4, 0.0]}, "position_m"),
+    }
+    base = {
+        "name": "b",
+        "shape": "box",
+        "size_m": (0.05, 0.04, 0.03),
+        "rgba": (1, 0.5, 0, 1),
+        "position_m": [0.4, 0, 0],
+    }
+    for edit, message in bad.values():
+        with pytest.raises(ShapeError, match=message):
+            SceneObject(**{**base, **edit})
+    with pytest.raises(ShapeError, match="Scene.others: expected SceneObject"):
+        Scene(object_position_m=[0.5, 0.0, 0.05], others=[base])

@@ -48,7 +48,16 @@ def scene_json(task: str = "pick") -> dict[str, Any]:
         "task": task,
         "targets": ["cup"],
         "objects": [
-            {"name": "box", "label": "orange", "position_m": [0.3, 0.1, 0.02], "yaw_rad": 0.0},
+            {
+                "name": "box",
+                "label": "orange",
+                "role": "distractor",
+                "shape": "box",
+                "size_m": [0.05, 0.04, 0.04],
+                "rgba": [0.95, 0.45, 0.05, 1.0],
+                "position_m": [0.3, 0.1, 0.02],
+                "yaw_rad": 0.5,
+            },
             {"name": "cup", "label": "cup", "position_m": [0.5, -0.05, 0.05], "yaw_rad": 0.25},
         ],
     }
@@ -89,6 +98,16 @@ def test_the_scene_is_the_first_targets_start_pose(tmp_path):
     np.testing.assert_allclose(scene.object_position_m, [0.5, -0.05, 0.05])
     assert scene.object_yaw_rad == 0.25
     assert recording_task(tmp_path) == "pick"
+    (box,) = scene.others
+    assert (box.name, box.shape, box.size_m, box.rgba, box.yaw_rad, box.role) == (
+        "box",
+        "box",
+        (0.05, 0.04, 0.04),
+        (0.95, 0.45, 0.05, 1.0),
+        0.5,
+        "distractor",
+    )
+    np.testing.assert_array_equal(box.position_m, [0.3, 0.1, 0.02])
 
 
 @pytest.mark.parametrize(
@@ -98,6 +117,15 @@ def test_the_scene_is_the_first_targets_start_pose(tmp_path):
         (lambda d: d.update(targets=["mug"]), "no object named 'mug'"),
         (lambda d: d["objects"][1].update(position_m=[0.5, 0.1]), "objects['cup'].position_m: expected shape"),
         (lambda d: d["objects"][1].update(yaw_rad="north"), "objects['cup'].yaw_rad"),
+        (lambda d: d["objects"][0].update(shape="cone"), "objects['box'].shape: expected one of box"),
+        (lambda d: d["objects"][0].update(size_m=[0.05, 0.04]), "objects['box'].size_m: expected shape (3,)"),
+        (lambda d: d["objects"][0].update(size_m=[0.05, 0.0, 0.04]), "objects['box'].size_m: expected positive"),
+        (lambda d: d["objects"][0].pop("rgba"), "objects['box'].rgba: expected"),
+        (lambda d: d["objects"][0].update(rgba=[2, 0, 0, 1]), "objects['box'].rgba: expected numbers in [0, 1]"),
+        (lambda d: d["objects"][0].update(position_m=None), "objects['box'].position_m"),
+        (lambda d: d["objects"][0].update(role="prop"), "objects['box'].role"),
+        (lambda d: d["objects"][0].update(yaw_rad=float("nan")), "objects['box'].yaw_rad"),
+        (lambda d: d["objects"].append("lamp"), "objects: expected objects with a string `name`"),
     ],
 )
 def test_a_bad_scene_names_the_file_and_the_field(tmp_path, edit, message):

@@ -17,7 +17,7 @@ from viewil_robot.fuzz import FAMILIES, hostile_requests
 from viewil_robot.limits import Limits, Zone, check_plan, segment_enters_box
 
 from view_core.errors import ConfigError
-from view_core.model import Camera, Plan, RolloutResult, Scene
+from view_core.model import Camera, Plan, RolloutResult, Scene, SceneObject
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "robot"
 HOME_M = np.array([0.30689, 0.0, 0.48528])
@@ -61,6 +61,65 @@ def test_a_plan_and_a_scene_travel_bit_for_bit():
     assert isinstance(msg, wire.ResetRequest) and msg.seed == 7 and msg.scene is not None
     got = msg.scene.to_scene()
     assert got.object_position_m.tobytes() == scene.object_position_m.tobytes() and got.object_yaw_rad == 0.3
+
+
+def test_a_scene_with_other_objects_travels_and_one_without_is_the_message_it_was():
+    box = SceneObject(
+        name="orange_box_0",
+        shape="box",
+        size_m=(0.05, 0.04, 0.03),
+        rgba=(0.95, 0.45, 0.05, 1.0),
+        position_m=np.array([0.41, -0.2, 0.015]),
+        yaw_rad=0.7,
+    )
+    cup = SceneObject(
+        name="yellow",
+        shape="cylinder",
+        size_m=(0.025, 0.1),
+        rgba=(0.92, 0.8, 0.1, 1.0),
+        position_m=np.array([0.6, 0.1, 0.05]),
+        role="target",
+    )
+    scene = Scene(object_position_m=np.array([0.5, -0.1, 0.05]), object_yaw_rad=0.3, others=(box, cup))
+    msg = wire.decode_request(wire.pack("reset", client_id="c1", scene=wire.scene_to_wire(scene)), "reset")
+    assert isinstance(msg, wire.ResetRequest) and msg.scene is not None
+    got = msg.scene.to_scene()
+    assert len(got.others) == 2 and all(
+        (a.name, a.shape, a.size_m, a.rgba, a.yaw_rad, a.role, a.position_m.tobytes())
+        == (b.name, b.shape, b.size_m, b.rgba, b.yaw_rad, b.role, b.position_m.tobytes())
+        for a, b in zip(got.others, scene.others, strict=True)
+    )
+    # no others: the keys an older host knows, nothing more (its messages refuse unknown keys)
+    bare = wire.scene_to_wire(Scene(object_position_m=np.array([0.5, -0.1, 0.05])))
+    assert set(bare) == {"object_position_m", "object_yaw_rad"}
+    assert wire.decode_request(wire.pack("reset", client_id="c1", scene=bare), "reset").scene.to_scene().others == ()
+
+
+@pytest.mark.parametrize(
+    ("edit", "field"),
+    [
+        ({"shape": "cone"}, "shape"),
+        ({"size_m": [0.05, 0.04]}, "size_m"),
+        ({"size_m": [0.05, -0.04, 0.03]}, "size_m"),
+        ({"rgba": [1.0, 0.0, 0.0]}, "rgba"),
+        ({"rgba": [2.0, 0.0, 0.0, 1.0]}, "rgba"),
+        ({"role": "prop"}, "role"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
+def test_a_bad_scene_object_is_refused(edit, field):
+    box = {
+        "name": "b",
+        "shape": "box",
+        "size_m": [0.05, 0.04, 0.03],
+        "rgba": [1.0, 0.5, 0.0, 1.0],
+        "position_m": wire.array_to_wire(np.array([0.4, 0.0, 0.015])),
+        "yaw_rad": 0.0,
+        "role": "distractor",
+    }
+    scene = {**wire.scene_to_wire(Scene(object_position_m=np.array([0.5, 0.0, 0.05]))), "others": [{**box, **edit}]}
+    error = _refused(wire.pack("reset", client_id="c1", scene=scene), "reset")
+    assert field in str(error)
 
 
 def test_a_rollout_with_frames_nan_pixels_and_info_travels_bit_for_bit():

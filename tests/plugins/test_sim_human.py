@@ -10,7 +10,7 @@ from viewil_sim import renderer as renderer_module
 from viewil_sim.camera import CameraRig
 from viewil_sim.clutter import PATH_CLEARANCE_M, path_distance
 from viewil_sim.hand import SLEEVE_RGBA
-from viewil_sim.human import HUMAN_TASKS, HumanWorld, Timeline, plan_demo, scene_from_json
+from viewil_sim.human import HUMAN_TASKS, SHADOW_MAP_PX, HumanWorld, Timeline, plan_demo, scene_from_json
 from viewil_sim.renderer import EglUnavailableWarning, FrameGrabber, label_image
 
 from view_core.demo_record import HumanDemo, HumanDemoRecorder
@@ -60,6 +60,8 @@ def test_the_recording_round_trips_with_the_camera_and_the_truth_times(pick, wor
     np.testing.assert_allclose(cam.world_from_camera, world.camera.world_from_camera, atol=1e-12)
     assert cam.fx_px == pytest.approx(world.camera.fx_px * H / world.camera.height_px)
     assert rec.provenance["task"] == "pick" and rec.provenance["renderer"] in ("egl", "tiny")
+    # how the shadows were drawn: the EGL renderer's shadow map (None with the tiny renderer)
+    assert rec.provenance["shadow_map_px"] == (SHADOW_MAP_PX if rec.provenance["renderer"] == "egl" else None)
     frame = rec.frame(0)
     assert frame.rgb.shape == (H, W, 3) and frame.depth_m.shape == (H, W)
     # depth is metres along the optical axis: at the cup's projected centre it reads the cup's front surface

@@ -80,7 +80,7 @@ def test_the_simulating_process_and_a_helper_sharing_the_frames_give_the_same_by
 
 
 def test_a_frame_that_fails_in_a_helper_names_its_frame_and_leaves_no_recording(world, tmp_path, monkeypatch):
-    def cut(times_s, poses, size):
+    def cut(times_s, poses, size, processes):
         chunks = make_chunks(times_s, poses, size)
         c = chunks[1]  # frames 4-7: a pose vector one number short, which the helper cannot apply
         chunks[1] = Chunk(index=c.index, start=c.start, times_s=c.times_s, poses=c.poses[:, :-1])
@@ -131,6 +131,7 @@ def scene(world):
         hw = HumanWorld(cfg, rig, demo, "auto")
     try:
         _, poses = hw.simulate(12, 20.0)
+        hw.grabber.warm_up()  # the key is a warmed-up world's (its first frame makes the EGL shadow map)
         key = world_key(hw, fingerprint=demo.fingerprint(), config_json=cfg.model_dump_json())
         kind = hw.grabber.kind
     finally:
@@ -288,11 +289,25 @@ def test_after_the_warm_up_a_frame_depends_on_the_poses_alone(scene, world):
         b.close()
 
 
+def test_chunks_shrink_towards_the_end_where_several_processes_draw_them():
+    times, poses = np.arange(57) / 20.0, np.zeros((57, 3))
+    sizes = [len(c.times_s) for c in make_chunks(times, poses, 6, processes=2)]
+    assert sizes == [6] * 7 + [4, 3, 2, 2, 1, 1, 1, 1]  # each at most a quarter of the frames left
+    assert [len(c.times_s) for c in make_chunks(times, poses, 6)] == [6] * 9 + [3]  # without processes: all full
+    chunks = make_chunks(times, poses, 6, processes=3)
+    assert [c.index for c in chunks] == list(range(len(chunks)))
+    assert np.array_equal(np.concatenate([c.times_s for c in chunks]), times)  # every frame once, in order
+    assert all(c.start == round(float(c.times_s[0]) * 20) for c in chunks)
+    with pytest.raises(ValueError, match="processes must be >= 1"):
+        make_chunks(times, poses, 6, processes=0)
+
+
 def test_auto_workers_uses_the_cores_only_where_a_helper_pays():
-    assert auto_workers(90, 640, 480, cores=2) == 2  # ~7 s of drawing: a helper's ~1.5 s start pays
+    assert auto_workers(90, 640, 480, cores=2) == 2  # ~4.8 s of drawing: a helper's ~1 s start pays
     assert auto_workers(90, 640, 480, cores=1) == 1
-    assert auto_workers(90, 640, 480, cores=16) == 4  # ~7 s of drawing: four helpers' starts pay
-    assert auto_workers(57, 160, 120, cores=2) == 1  # ~1.6 s of drawing: not worth a helper
+    assert auto_workers(90, 640, 480, cores=16) == 4  # ~4.8 s of drawing: four helpers' starts pay
+    assert auto_workers(57, 640, 480, cores=2) == 2  # a short recording at 640 x 480 (~3 s) too
+    assert auto_workers(57, 160, 120, cores=2) == 1  # ~0.6 s of drawing: not worth a helper
     assert auto_workers(CHUNK_FRAMES, 4096, 4096, cores=8) == 1  # one chunk
 
 
