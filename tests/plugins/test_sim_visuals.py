@@ -6,13 +6,14 @@ from pathlib import Path
 import numpy as np
 import pybullet_data
 import pytest
+from test_sim_world_others import OTHERS
 from viewil_sim import PandaWorld
 from viewil_sim.arm_mesh import simplify_obj, write_low_poly_panda
 from viewil_sim.camera import FAR_M, NEAR_M, CameraRig
 from viewil_sim.floor import visible_tiles
 from viewil_sim.stage import TABLE_HEIGHT_M, TABLE_TOP_M
 
-from view_core.model import Plan, Scene, SceneObject
+from view_core.model import Plan, Scene
 from view_core.registry import Registry
 
 CUP = np.array([0.52, 0.04, 0.05])
@@ -213,30 +214,7 @@ def test_layers_follow_the_cup_across_resets_and_match_a_single_pass_render():
 
 def test_layers_with_distractors_the_arm_pushes_match_a_single_pass_render():
     """The distractors are movers: pushed by the open hand, each view layered is the view drawn in one pass."""
-    others = (
-        SceneObject(
-            name="orange_box_0",
-            shape="box",
-            size_m=(0.05, 0.05, 0.05),
-            rgba=(0.95, 0.45, 0.05, 1.0),
-            position_m=[0.45, -0.12, 0.025],
-            yaw_rad=0.3,
-        ),
-        SceneObject(
-            name="blue_cylinder_1",
-            shape="cylinder",
-            size_m=(0.025, 0.04),
-            rgba=(0.10, 0.25, 0.85, 1.0),
-            position_m=[0.60, 0.15, 0.02],
-        ),
-        SceneObject(
-            name="purple_sphere_2",
-            shape="sphere",
-            size_m=(0.025,),
-            rgba=(0.55, 0.12, 0.75, 1.0),
-            position_m=[0.38, 0.2, 0.025],
-        ),
-    )
+    others = OTHERS[:3]  # the three distractors (a box, a cylinder, a sphere)
     sweep = Plan(
         positions_m=[[0.45, 0.0, 0.2], [0.45, 0.0, 0.03], [0.45, -0.2, 0.03], [0.45, -0.2, 0.2]],
         gripper=[0, 0, 0, 0],
