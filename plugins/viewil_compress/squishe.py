@@ -52,9 +52,11 @@ def _check_params(ratio: float, mu_m: float, owner: str) -> None:
 def contact_change_indices(contact: np.ndarray) -> np.ndarray:
     """First and last sample of every run of ``True`` in ``contact`` (N,) bool -> (K,) int64, sorted, unique.
 
-    These are the grasp and release frames of a demonstration. Where another contact run follows, the first
-    no-contact sample after a run is kept too: without it the gap between two runs could be compressed away and the
-    two subtasks would merge into one.
+    These are the grasp and release frames of a demonstration. The first no-contact sample after every run that
+    ends before the recording is kept too: it is where the hand lets go (the robot opens its gripper there), so
+    without it a release is moved to wherever the compressed path next stops (the end of the person's retreat,
+    with the object dropped from there), and the gap between two runs could be compressed away, merging two
+    subtasks into one.
     """
     c = np.asarray(contact, dtype=bool).reshape(-1)
     if c.shape[0] == 0:
@@ -63,7 +65,7 @@ def contact_change_indices(contact: np.ndarray) -> np.ndarray:
     edges = np.diff(padded.astype(np.int8))
     starts = np.flatnonzero(edges == 1)  # first contact sample of each run
     ends = np.flatnonzero(edges == -1) - 1  # last contact sample of each run
-    gaps = ends[:-1] + 1  # the first free sample between consecutive runs
+    gaps = ends[ends < c.shape[0] - 1] + 1  # the first free sample after each run, where the hand lets go
     return np.unique(np.concatenate([starts, ends, gaps])).astype(np.int64)
 
 

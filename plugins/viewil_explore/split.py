@@ -192,18 +192,28 @@ class SplitExplorer(Explorer):
         the rollout's last held row, for rows it did not reach). Carried rigidly, the object is on the
         demonstration's point d when the hand is at d - o, so that row's optimizer starts there (inside the
         workspace) and its box is centred there.
-        At a held row this is the hand moved back by the object's miss; at a release, and at rows the grasp
+        At a held row this is the hand moved back by the object's miss; at the release, and at held rows the grasp
         rollout never visited (everything after row g+1), it is the held offset carried forward: the prior's
-        point, off by the full prior noise, is a worse start. Rows the rollout already brought under
-        ``freeze_m`` keep the prior's point, and so does every row when the object was never seen held.
+        point, off by the full prior noise, is a worse start. Rows after the release no longer carry the object:
+        they keep the prior's motion away from the release row, moved with it (the held offset would send the
+        open hand back down onto the cup it just set down). Rows the rollout already brought under ``freeze_m``
+        keep the prior's point, and so does every row when the object was never seen held.
         """
         hand = np.asarray(feedback.rollout.ee_positions_m)
         obj = np.asarray(feedback.rollout.object_positions_m)
         demo = np.asarray(self.problem.subtask.prior.obj.positions_m)
+        gripper = np.asarray(self.problem.subtask.prior.hand.gripper)
         held = np.asarray(feedback.holding, dtype=bool) & (not feedback.object_lost)
         m = len(feedback.plan)
         x0 = prior_x.copy()
+        release: int | None = None  # index into task_rows of the first open row after the grasp
         for j, row in enumerate(task_rows):
+            if release is not None:
+                r = release
+                x0[j] = self.problem.workspace.clip(x0[r] + prior_x[j] - prior_x[r])
+                continue
+            if gripper[row] < 0.5:
+                release = j
             if row < m and feedback.object_error_m[row] < self.params.freeze_m:
                 continue
             held_so_far = np.flatnonzero(held[: min(row, m - 1) + 1])

@@ -18,8 +18,9 @@ a cup dragged while pressed into the table tips (docs/decisions.md#sim.rise_to_c
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
 gripper action: hand position, cup position and pixel, holding (and the camera's RGB-D view when asked for). A release
 is sampled after the retreat and the settle, so a cup that tips once the fingers leave it shows in the sample
-(docs/decisions.md#sim.settle_s). After the last waypoint the hand holds still for ``settle_s`` (unless it was a
-release, which already did) and the final cup state is read.
+(docs/decisions.md#sim.settle_s). The last waypoint is sampled after the hand has held still there for ``settle_s``
+(a release's settle already did), so its sample is where the cup comes to rest, not where it still swings in the
+hand (docs/decisions.md#sim.settle_last_row); the final cup state is read then.
 """
 
 from __future__ import annotations
@@ -86,7 +87,6 @@ def execute_plan(
         lost = False
         here = arm.ee_position()
         carry_floor_z = -np.inf
-        settled = False  # the last waypoint was a release that already held still for settle_s
         for i in range(n):
             target = targets[i]
             if arm.closed and target[2] < carry_floor_z:
@@ -134,7 +134,8 @@ def execute_plan(
                     drv.move(here, up)
                     here = up
                 drv.hold(here, cfg.settle_s)
-            settled = opens
+            elif i == n - 1:
+                drv.hold(here, cfg.settle_s)
             state = stage.cup_state()
             ee[i] = arm.ee_position()
             obj[i] = state.position_m
@@ -142,8 +143,6 @@ def execute_plan(
             lost = lost or stage.lost(state.position_m)
             if view_rows is not None and i in view_rows:
                 views.append(stage.render())
-        if not settled:
-            drv.hold(here, cfg.settle_s)
         final = stage.cup_state()
         lost = lost or stage.lost(final.position_m)
     finally:

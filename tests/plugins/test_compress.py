@@ -138,7 +138,7 @@ def test_contact_changes_are_kept() -> None:
     p = segments((0.3, -0.2, 0.8), (0.6, 0.3, 0.7), steps=39)
     contact = np.zeros(40, bool)
     contact[12:25] = True
-    assert SquishE().compress(traj(p, contact)).tolist() == [0, 12, 24, 39]
+    assert SquishE().compress(traj(p, contact)).tolist() == [0, 12, 24, 25, 39]
     assert SquishE(keep_contact_changes=False).compress(traj(p, contact)).tolist() == [0, 39]
 
 
@@ -156,7 +156,9 @@ def test_contact_change_indices() -> None:
     c = np.array([1, 1, 0, 0, 1, 0, 1, 1, 1], bool)
     # runs [0,1], [4], [6,8]; the first free sample of each gap (2 and 5) is kept so the runs never merge
     assert contact_change_indices(c).tolist() == [0, 1, 2, 4, 5, 6, 8]
-    assert contact_change_indices(np.array([0, 1, 1, 0], bool)).tolist() == [1, 2]
+    # a release before the recording ends keeps the sample where the hand lets go
+    assert contact_change_indices(np.array([0, 1, 1, 0, 0], bool)).tolist() == [1, 2, 3]
+    assert contact_change_indices(np.array([0, 1, 1], bool)).tolist() == [1, 2]
     assert contact_change_indices(np.zeros(4, bool)).tolist() == []
 
 

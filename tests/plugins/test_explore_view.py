@@ -13,7 +13,7 @@ from viewil_explore.view import SplitBOExplorer, ViewExplorer, ViewilExplorer
 
 from view_core.errors import AskTellOrderError, ConfigError
 from view_core.interfaces import ExplorationProblem
-from view_core.model import Box, Feedback, Plan, Trajectory
+from view_core.model import Box, Feedback, ObjectTrack, Plan, Prior, Subtask, Trajectory
 from view_core.registry import Registry
 
 CUP = np.array([0.45, 0.05, 0.675])
@@ -309,6 +309,36 @@ def test_task_rows_start_where_the_held_object_lands_on_the_demonstration():
     plan = ex.ask()
     ex.tell(world.feedback(plan))
     assert ex.done and np.all(world.feedback(ex.solution).object_error_m[g + 1 :] < ex.params.freeze_m)
+
+
+def test_rows_after_the_release_keep_the_priors_motion_away_from_it():
+    # a move whose prior ends with the hand's retreat after the release. With correct_start the release row starts at
+    # "demo point - held offset"; the retreat row keeps the prior's motion away from the release row. The held offset
+    # would send it to the same point (the object rests there), the open hand back down onto the cup.
+    world, problem = setup(task="move", noise=0.1, seed=2, object_noise=0.0)
+    hand = problem.subtask.prior.hand
+    up_m = np.array([0.0, 0.0, 0.1])
+    t = np.arange(5, dtype=float)
+    world.obj_track_m = np.vstack([world.obj_track_m, world.obj_track_m[-1]])
+    prior = Prior(
+        hand=Trajectory(
+            times_s=t,
+            positions_m=np.vstack([hand.positions_m, hand.positions_m[-1] + up_m]),
+            contact=np.r_[hand.contact, False],
+            gripper=np.r_[hand.gripper, 0.0],
+        ),
+        obj=ObjectTrack(tag="cup", times_s=t, positions_m=world.obj_track_m),
+    )
+    problem = ExplorationProblem(subtask=Subtask(prior=prior, grasp_index=1), workspace=WORKSPACE, reward_unit="m")
+    reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
+    ex = view(problem, registry=reg, task_optimizer="probe", correct_start=True)
+    while ex.phase == "grasp":
+        ex.tell(world.feedback(ex.ask()))
+    starts = [kwargs["x0"] for (*_, kwargs, _opt) in reg.made("optimizers", "probe")[-3:]]  # rows 2, 3, 4
+    place, retreat = starts[1], starts[2]
+    assert not np.allclose(place, ex._prior[3], atol=0.02)  # the release row was corrected (0.1 m prior noise)
+    assert np.allclose(retreat, WORKSPACE.clip(place + ex._prior[4] - ex._prior[3]))
+    assert retreat[2] > place[2] + 0.05  # up and away, not back down onto the cup
 
 
 def test_without_correct_start_task_rows_start_at_the_prior():

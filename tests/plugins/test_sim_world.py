@@ -278,6 +278,20 @@ def test_a_release_row_is_sampled_once_the_cup_has_settled(world):
     assert not res.holding[-1] and res.object_upright
 
 
+def test_the_last_row_is_sampled_at_rest_whatever_its_gripper(world):
+    # the hand holds still settle_s at the last row before its sample (a pushed or carried cup still swings on
+    # arrival), so the sample is the final state, also for a held row; the rollout takes no longer for it
+    res = run(world, pick_plan())
+    assert np.array_equal(res.object_positions_m[-1], res.object_final_m)
+    assert res.holding[-1] and res.info["final_holding"]
+    push = Plan(
+        positions_m=[[0.40, 0.0, 0.32], [0.40, 0.0, 0.06], [0.47, 0.0, 0.06]], gripper=[0, 0, 0], index=[0, 1, 2]
+    )
+    res = run(world, push)
+    assert np.array_equal(res.object_positions_m[-1], res.object_final_m)
+    assert res.object_final_m[0] > CUP[0] + 0.01  # the cup was pushed, and sampled where it came to rest
+
+
 @pytest.mark.parametrize("clearance", [0.0, 0.005])
 def test_a_held_cup_is_carried_clear_of_the_table(clearance):
     plan = Plan(
