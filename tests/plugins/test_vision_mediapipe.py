@@ -5,9 +5,12 @@ package (mediapipe 1.5.0).
 The fake stands in for the transport only (``mp.Image``, ``BaseOptions``, ``HandLandmarkerOptions``,
 ``HandLandmarker``): it records what the adapter hands it and returns canned landmarks, so the adapter's own logic is
 what is tested. The ``real_mp`` tests run on the installed mediapipe: the options the adapter builds are MediaPipe's
-own classes and go through its C conversion, model files it cannot load are made here (no model file can be
-downloaded offline, so no real detection runs), and the frame is a real ``mp.Image``. They skip only where mediapipe
-is not installed, with the install line as the reason; ``scripts/setup.sh`` installs it, so CI runs them.
+own classes and go through its C conversion, model files it cannot load are made here, and the frame is a real
+``mp.Image``. No model file can be downloaded offline, so the real detections run on a tiny ``hand_landmarker.task``
+the tests write (``tiny_hand_landmarker``: two TFLite models whose outputs are constants, one palm and its 21
+landmarks at places the test chooses); the expected wrist, box and score are derived from those constants by
+MediaPipe's own geometry. They skip only where mediapipe is not installed, with the install line as the reason;
+``scripts/setup.sh`` installs it, so CI runs them.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from tiny_hand_landmarker import TinyHand, write_bundle
 from viewil_vision.mediapipe_hand import MODEL_PAGE, MediaPipeHandDetector, detection_from_landmarks
 
 from view_core import prior_extract
@@ -530,3 +534,137 @@ def test_real_mediapipe_gets_an_srgb_image_and_its_result_is_read(real_mp, tmp_p
     assert d is not None and d.score == pytest.approx(0.9)
     np.testing.assert_allclose(d.box_px, detection_from_landmarks(strong, 0.9, 200, 100, 0.05).box_px)
     np.testing.assert_allclose(d.wrist_px, [140.0, 80.0])
+
+
+# the real mediapipe on a model the test makes -------------------------------------------------------------------------
+#: MediaPipe computes in float32; measured agreement with the derived geometry is ~1e-4 px on a 160 x 120 frame
+PX_TOL = 1e-3
+TINY_W, TINY_H = 160, 120
+
+
+@pytest.fixture
+def tiny(real_mp, tmp_path: Path) -> tuple[TinyHand, Path]:
+    """A tiny hand_landmarker.task for a 160 x 120 frame, and the constants it was made from."""
+    hand = TinyHand(frame_w_px=TINY_W, frame_h_px=TINY_H)
+    return hand, write_bundle(tmp_path / "hand_landmarker.task", hand)
+
+
+def noise(width: int = TINY_W, height: int = TINY_H, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, (height, width, 3), dtype=np.uint8)
+
+
+def expected_box(landmarks_px: np.ndarray, margin: float) -> np.ndarray:
+    """The landmarks' extent widened by ``margin`` of its width (height) on each side (inside the frame here)."""
+    lo, hi = landmarks_px.min(axis=0), landmarks_px.max(axis=0)
+    pad = margin * (hi - lo)
+    return np.concatenate([lo - pad, hi + pad])
+
+
+def test_real_mediapipe_finds_the_hand_a_tiny_model_places(tiny):
+    hand, path = tiny
+    registry = Registry()
+    with registry.create("hand_detectors", "mediapipe", model_path=str(path)) as detector:
+        assert isinstance(detector, MediaPipeHandDetector)
+        d = detector.detect(noise())
+    assert d is not None and d.contact is False
+    marks = hand.landmarks_frame_px()
+    box = expected_box(marks, MediaPipeHandDetector.Params().box_margin)
+    assert np.all(box >= 0) and np.all(box[2:] <= (TINY_W, TINY_H))  # no clipping: the box is the formula's
+    np.testing.assert_allclose(d.wrist_px, marks[0], rtol=0, atol=PX_TOL)
+    np.testing.assert_allclose(d.box_px, box, rtol=0, atol=PX_TOL)
+    # the score is the handedness one, not the palm's or the presence's (three different constants)
+    assert len({round(hand.handedness_score, 3), round(hand.palm_score, 3), round(hand.presence, 3)}) == 3
+    assert d.score == pytest.approx(hand.handedness_score, abs=1e-6)
+
+
+def test_real_mediapipe_places_the_wrist_by_the_frame_it_was_made_for(real_mp, tmp_path):
+    # a portrait frame and a palm elsewhere: x scales by the width and y by the height, never swapped
+    hand = TinyHand(frame_w_px=90, frame_h_px=200, palm_centre_norm=(0.6, 0.4), palm_px=24.0, handedness=0.2)
+    path = write_bundle(tmp_path / "portrait.task", hand)
+    with MediaPipeHandDetector(model_path=str(path), box_margin=0.0) as detector:
+        d = detector.detect(noise(90, 200, seed=1))
+    assert d is not None
+    marks = hand.landmarks_frame_px()
+    np.testing.assert_allclose(d.wrist_px, marks[0], rtol=0, atol=PX_TOL)
+    np.testing.assert_allclose(d.box_px, np.clip(expected_box(marks, 0.0), 0, [90, 200, 90, 200]), atol=PX_TOL)
+    assert d.score == pytest.approx(0.8, abs=1e-6)  # handedness 0.2: MediaPipe reports the other category's 0.8
+
+
+@pytest.mark.parametrize(
+    ("param", "value", "found"),
+    [
+        ("min_detection_confidence", "below palm", True),
+        ("min_detection_confidence", "above palm", False),
+        ("min_presence_confidence", "below presence", True),
+        ("min_presence_confidence", "above presence", False),
+    ],
+)
+def test_real_mediapipe_applies_our_confidence_thresholds(tiny, param, value, found):
+    hand, path = tiny
+    level = hand.palm_score if "palm" in value else hand.presence
+    threshold = level - 0.02 if value.startswith("below") else level + 0.02
+    with MediaPipeHandDetector(model_path=str(path), **{param: threshold}) as detector:
+        d = detector.detect(noise())
+    assert (d is not None) is found
+
+
+def test_real_mediapipe_a_black_frame_has_no_hand_and_the_checker_passes(tiny, monkeypatch):
+    _hand, path = tiny
+    with MediaPipeHandDetector(model_path=str(path)) as detector:
+        assert detector.detect(np.zeros((TINY_H, TINY_W, 3), np.uint8)) is None  # the model's gate: mean 0
+        assert detector.detect(noise()) is not None
+    monkeypatch.chdir(path.parent)  # the default model_path, as the checker creates it with no parameters
+    report = check_plugin(Registry(), "hand_detectors", "mediapipe")  # its frames include a 1 x 1 one
+    assert report.ok, report.summary()
+    assert not any(r.skipped for r in report.results)
+
+
+# viewil prior extract --hand-detector mediapipe, for real -------------------------------------------------------------
+def _camera() -> Any:
+    from view_core.model import Camera
+
+    T = np.eye(4)
+    T[:3, :3] = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]  # 1 m above the table, looking straight down
+    T[:3, 3] = [0.5, 0.0, 1.0]
+    return Camera(
+        width_px=TINY_W, height_px=TINY_H, fx_px=150.0, fy_px=150.0, cx_px=80.0, cy_px=60.0, world_from_camera=T
+    )
+
+
+def write_slide(path: Path, wrist_px: np.ndarray) -> Any:
+    """A recording: a flat red disc (the color detector's ``cup``) slides 6 cm under the wrist pixel on a grey table
+    (still for 4 frames, moving for 10, still for 6); the hand itself is not drawn: the tiny model reports it
+    wherever it is told to. Returns the camera.
+    """
+    from view_core.recording import RecordingWriter
+
+    cam = _camera()
+    on_table = cam.deproject(wrist_px[None, :], np.array([1.0]))[0]
+    start = on_table + np.array([-0.03, 0.0, 0.0])
+    radius_m, top_m = 0.04, 0.01
+    vv, uu = np.mgrid[0:TINY_H, 0:TINY_W] + 0.5
+    with RecordingWriter(path=path, camera=cam, provenance={"source": "test_vision_mediapipe"}) as writer:
+        for i in range(20):
+            centre = start + np.array([0.06 * min(max(i - 3, 0), 10) / 10, 0.0, top_m])
+            rgb = np.full((TINY_H, TINY_W, 3), 110, dtype=np.uint8)
+            depth = np.full((TINY_H, TINY_W), 1.0)
+            d = float(cam.depth(centre[None, :])[0])
+            uc, vc = cam.project(centre[None, :])[0]
+            inside = (uu - uc) ** 2 + (vv - vc) ** 2 <= (cam.fx_px * radius_m / d) ** 2
+            rgb[inside], depth[inside] = (217, 20, 20), d
+            writer.write(i / 20.0, rgb, depth)
+    return cam
+
+
+def test_prior_extract_runs_the_real_mediapipe_detector(tiny, tmp_path, capsys):
+    hand, path = tiny
+    wrist_px = hand.landmarks_frame_px()[0]
+    cam = write_slide(tmp_path / "slide", wrist_px)
+    params = json.dumps({"model_path": str(path)})
+    argv = ["prior", "extract", str(tmp_path / "slide"), "--hand-detector", "mediapipe", "--json"]
+    assert main([*argv, "--hand-detector-params", params]) == 0
+    data = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert data["tag"] == "cup" and any(w["contact"] for w in data["waypoints"])
+    positions = np.array([w["position_m"] for w in data["waypoints"]])
+    # the wrist is MediaPipe's landmark 0 in every frame, deprojected along its viewing ray
+    np.testing.assert_allclose(cam.project(positions), np.tile(wrist_px, (len(positions), 1)), rtol=0, atol=PX_TOL)
