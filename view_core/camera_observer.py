@@ -13,6 +13,10 @@ Per waypoint row i:
   mask); its 3-D point is the pixel deprojected at the median valid depth under its mask (``depth_at`` at the pixel
   without one), then moved half its visible width further along the viewing ray (``object_depth_rule``, as prior
   extraction does: depth sees the surface facing the camera, a round object's centre lies behind it).
+- a closed hand's object (``held_height = "base_rise"``): the palm hides the top of what the fingers hold, so its
+  mask is the lower part and that point sits low. At a row whose gripper command is closed, the object's height is
+  its visible base (below) raised by the base-to-centre height row 0 showed at rest, unoccluded; its pixel is that
+  point projected (docs/decisions.md#observer.held_height).
 - occlusion: a row where the tag is not detected (the arm hides it) or has no depth takes the pixel and point of
   the nearest row where it was measured (the earlier one on a tie) and is flagged in ``occluded``; a rollout in
   which it is never measured is ``object_lost`` (its rewards are the reward's bound).
@@ -31,6 +35,12 @@ viewed rollout's cost, and the approach rows of a plan cannot move the object. R
 rest) and every row from the first that may touch the object: the first whose gripper is closed or closes, or
 whose straight path from the previous row (from home for row 0) comes within ``clearance_m`` of the object's
 estimate (the prior's object start). The rows in between are where row 0 saw the object.
+
+The observed rollout's ``object_m_per_px`` is (M,) per row how far, in metres, the object must move in its least
+visible direction to shift one pixel: a move across the line of sight shifts depth / fx per pixel; a vertical one
+shows the cosine of the viewing ray's elevation of itself, one along the table toward the camera its sine; the scale
+is depth / fx over the smaller share. It turns a pixel reward's distance into the object error it can hide (the
+paper arm's done test, docs/decisions.md#split.done_on).
 
 ``object_start_m`` / ``object_final_m`` are the first and last rows' points (the first row is the plan's start,
 before anything touched the object). The physical judge keeps reading the simulator's state (evaluation only).
@@ -59,6 +69,9 @@ class CameraObserverConfig(Params):
     depth_radius_px: int = Field(3, ge=0, le=50, description="depth_at window for box-only detections, px")
     object_depth_rule: Literal["centre_behind_surface", "surface"] = Field(
         "centre_behind_surface", description="the object's 3-D point: its centre behind the visible surface, or it"
+    )
+    held_height: Literal["base_rise", "visible"] = Field(
+        "base_rise", description="a closed hand's object: its visible base + row 0's base-to-centre rise, or its mask's"
     )
     reach_m: float = Field(0.08, gt=0, le=1.0, description="a grasp holds only an object this close to the hand, m")
     rise_m: float = Field(
@@ -214,6 +227,8 @@ class CameraObserver:
         if rows.size == 0 or rows[0] != 0:
             raise ShapeError(f"CameraObserver.observe: the views must include row 0, got rows {rows.tolist()}")
         viewed_px, viewed_m, viewed_base = self.measure(rgb, depth)
+        if self.config.held_height == "base_rise":
+            self._raise_held(viewed_px, viewed_m, viewed_base, g[rows] >= 0.5)
         # a row not viewed is where the last viewed row before it saw the object (rows_to_view)
         last = np.searchsorted(rows, np.arange(m), side="right") - 1
         pixels, points, base_z = viewed_px[last], viewed_m[last], viewed_base[last]
@@ -238,8 +253,30 @@ class CameraObserver:
             object_start_m=points[0],
             object_final_m=points[-1],
             object_lost=lost,
+            object_m_per_px=self._m_per_px(points),
         )
         return Observation(rollout=observed, occluded=occluded)
+
+    def _raise_held(self, pixels: np.ndarray, points: np.ndarray, base_z: np.ndarray, closed: np.ndarray) -> None:
+        """In place, at the viewed rows (K,) under a ``closed`` hand: height = visible base + row 0's rise."""
+        rise = float(points[0, 2] - base_z[0])
+        if not np.isfinite(rise):
+            return  # row 0 did not measure the object's rest shape: nothing to raise from
+        ok = closed & np.isfinite(base_z) & np.all(np.isfinite(points), axis=1)
+        if ok.any():
+            points[ok, 2] = base_z[ok] + rise
+            pixels[ok] = self.camera.project(points[ok])
+
+    def _m_per_px(self, points_m: np.ndarray) -> np.ndarray:
+        """(M,) metres of the least visible motion per pixel at each row's point (M, 3) (module docstring)."""
+        R, t = self.camera.world_from_camera[:3, :3], self.camera.world_from_camera[:3, 3]
+        across = ((points_m - t) @ R)[:, 2] / self.camera.fx_px  # a motion across the line of sight, per pixel
+        ray = points_m - t
+        ray = ray / np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+        # the share of a vertical motion (cos elevation) or of one along the table toward the camera (sin
+        # elevation) that crosses the line of sight; the smaller one
+        share = np.minimum(np.hypot(ray[:, 0], ray[:, 1]), np.abs(ray[:, 2]))
+        return np.asarray(across / np.maximum(share, 1e-3), dtype=np.float64)
 
     def _holding(self, obj_m: np.ndarray, base_z: np.ndarray, ee_m: np.ndarray, gripper: np.ndarray) -> np.ndarray:
         m = obj_m.shape[0]

@@ -399,7 +399,9 @@ class RolloutResult:
     frames: (F, H, W, 3) uint8 when rendering was asked for, else None; view_rows (K,) int64, strictly increasing
     rows in [0, M), with waypoint_rgb (K, H, W, 3) uint8 and waypoint_depth_m (K, H, W) float32 (metres along the
     optical axis, NaN where there is no reading): the robot camera's view on arrival at those waypoints, when asked
-    for (``execute(plan, waypoint_frames=...)``), else None (views without view_rows are of every row).
+    for (``execute(plan, waypoint_frames=...)``), else None (views without view_rows are of every row);
+    object_m_per_px: (M,) metres, per row, of the object's least visible motion that shifts it one pixel in the camera
+    that observed it (a ``CameraObserver``'s reading), else None.
     """
 
     ee_positions_m: np.ndarray
@@ -416,6 +418,7 @@ class RolloutResult:
     view_rows: np.ndarray | None = None
     waypoint_rgb: np.ndarray | None = None
     waypoint_depth_m: np.ndarray | None = None
+    object_m_per_px: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -432,6 +435,12 @@ class RolloutResult:
             # pixels may be NaN when the object is out of view; that is data, not an error
             px = as_array("RolloutResult.object_pixels", self.object_pixels, (m, 2), finite=False)
             object.__setattr__(self, "object_pixels", px)
+        if self.object_m_per_px is not None:
+            # NaN where the camera never measured the object (a lost rollout); that is data, not an error
+            scale = as_array("RolloutResult.object_m_per_px", self.object_m_per_px, (m,), finite=False)
+            if np.any(scale <= 0):
+                raise ShapeError("RolloutResult.object_m_per_px: metres per pixel must be > 0")
+            object.__setattr__(self, "object_m_per_px", scale)
         if (self.waypoint_rgb is None) != (self.waypoint_depth_m is None):
             raise ShapeError("RolloutResult: waypoint_rgb and waypoint_depth_m come together (both or neither)")
         if self.waypoint_rgb is not None and self.waypoint_depth_m is not None:

@@ -47,9 +47,14 @@ class SplitParams(Params):
         "task_optimizer", "its parameters (None: TASK_OPTIMIZER_DEFAULTS)"
     )
     task_delta_m: float = Field(0.3, ge=0, description="half-width of each task row's box around its start, m")
-    freeze_m: float = Field(0.025, gt=0, description="a task row freezes under this object error, m")
+    freeze_m: float = Field(
+        0.025, gt=0, description="a task row freezes under this object error (a pixel reward's: at the object), m"
+    )
     task_objective: Literal["error", "reward"] = Field(
         "reward", description="what task optimizers maximise: the reward, or minus the observed 3-D object error"
+    )
+    done_on: Literal["objective", "error"] = Field(
+        "objective", description="what the done test measures: the task objective's distance, or the 3-D error"
     )
     regrasp_after: int = Field(
         0, ge=0, description="task rollouts in a row without the object before regrasping (0: never)"

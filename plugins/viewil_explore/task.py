@@ -2,8 +2,10 @@
 
 Rewards are per waypoint (the object's distance to the demonstration there), so each task row has its own
 optimizer, told only its own row's value (its reward, or minus its object error). A row freezes once its object
-error is under ``freeze_m``: its optimizer stops and the point that got there is kept. A frozen row whose error rises
-again (another row moved the object, or the physics varied) thaws and its optimizer resumes
+error is under ``freeze_m``: its optimizer stops and the point that got there is kept. The error is the distance the
+optimizers drive down: the 3-D object error, or, for optimizers of a pixel reward, that reward's distance in metres
+of the object's least visible motion (``reward_distance_m``; docs/decisions.md#split.done_on). A frozen row whose
+error rises again (another row moved the object, or the physics varied) thaws and its optimizer resumes
 (docs/decisions.md#task.freeze_thaw). The search is solved when one rollout has every task row under ``freeze_m``, so
 the plan it returns is a real full-plan success, not a stitch of rows from different rollouts
 (docs/decisions.md#task.full_plan_success).
@@ -18,9 +20,22 @@ import numpy as np
 from view_core.asktell import AskTell
 from view_core.errors import AskTellOrderError, ShapeError
 from view_core.interfaces import Optimizer
-from view_core.model import Box
+from view_core.model import Box, Feedback
 
-__all__ = ["TaskSearch"]
+__all__ = ["TaskSearch", "reward_distance_m"]
+
+
+def reward_distance_m(feedback: Feedback) -> np.ndarray | None:
+    """(M,) a pixel reward's distance per row in metres: |reward| times the object's least visible motion per pixel
+    there, as the camera observer recorded it (``RolloutResult.object_m_per_px``); None when the rollout carries no
+    such scale.
+    """
+    scale = feedback.rollout.object_m_per_px
+    m = len(feedback.plan)
+    if scale is None or scale.shape[0] < m:
+        return None
+    # the rollout is the whole plan, earlier subtasks' rows first: this subtask's rows are its last m
+    return np.abs(np.asarray(feedback.rewards, dtype=np.float64)) * scale[-m:]
 
 
 class TaskSearch(AskTell):

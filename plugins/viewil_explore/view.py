@@ -1,26 +1,49 @@
 """VIEW's explorer as published (Algorithms 3 and 4), viewil's method derived from it, and the "ours-bo" ablation,
 which differs only in the grasp search.
+
+Algorithm 4 searches "while task is not successful" on the reward it optimises: with ``task_objective = "reward"``
+and a pixel reward, a task row is done when that reward's distance, in metres of the object's least visible motion,
+is under ``freeze_m`` (``reward_distance_m``), not when the depth-based 3-D error is, which the pixel reward cannot
+see along the camera's line of sight (``done_on``, docs/decisions.md#split.done_on). viewil
+(``task_objective = "error"``) keeps the 3-D error for both.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cached_property
 from typing import Any, ClassVar
 
 import numpy as np
 
 from view_core.interfaces import ExplorationProblem, Optimizer, Sampler, Seed
-from view_core.model import Box
+from view_core.model import Box, Feedback
 from view_core.registry import Registry
 from viewil_explore.grasp import BoxGraspSearch, CVTGraspSearch
 from viewil_explore.params import SplitBOParams, ViewilParams, ViewParams
 from viewil_explore.regions import cvt_centroids
 from viewil_explore.split import SplitExplorer
+from viewil_explore.task import reward_distance_m
 
 __all__ = ["SplitBOExplorer", "ViewExplorer", "ViewilExplorer"]
 
 
-class ViewExplorer(SplitExplorer):
+class _DoneOnReward(SplitExplorer):
+    """The paper's split: the done test measures the distance its task optimizers maximise (module docstring)."""
+
+    def _tell(self, feedback: Feedback) -> None:
+        super()._tell(self._done_feedback(feedback))
+
+    def _done_feedback(self, feedback: Feedback) -> Feedback:
+        """``feedback`` with the pixel reward's distance in metres as its object error, when that is optimised."""
+        p = self.params
+        if p.done_on != "objective" or p.task_objective != "reward" or self.problem.reward_unit != "px":
+            return feedback
+        distance = reward_distance_m(feedback)
+        return feedback if distance is None else replace(feedback, object_error_m=distance)
+
+
+class ViewExplorer(_DoneOnReward):
     """VIEW as published: quality-diversity grasp search over B's CVT regions, then per-waypoint task optimisation.
 
     Parameters: ``ViewParams`` (the split's ``SplitParams`` and the grasp search's own), whose defaults are the
@@ -69,7 +92,7 @@ class ViewExplorer(SplitExplorer):
         )
 
 
-class SplitBOExplorer(SplitExplorer):
+class SplitBOExplorer(_DoneOnReward):
     """The "ours-bo" ablation: VIEW's split and task phase, but the grasp is one plain optimizer over B.
 
     The grasp optimizer starts at the prior's grasp point (its value is known from rollout 1, so it is told without

@@ -17,10 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["simplify_obj", "write_low_poly_panda", "PANDA_FOLDER"]
+__all__ = ["ARM_LINKS", "PANDA_FOLDER", "simplify_obj", "write_low_poly_panda"]
 
 #: pybullet_data's Panda, relative to its data path
 PANDA_FOLDER = "franka_panda"
+#: the visual meshes of the shoulder to the forearm: from the robot camera they lie behind the hand and what it holds
+ARM_LINKS = frozenset({"link1.obj", "link2.obj", "link3.obj", "link4.obj", "link5.obj"})
 _VISUAL = "package://meshes/visual/"
 
 
@@ -102,9 +104,14 @@ def _numbers(rows: list[str], kind: type) -> np.ndarray:
     return np.array(" ".join(rows).split(), dtype=np.float64 if kind is float else np.int64)
 
 
-def write_low_poly_panda(data_path: str | Path, folder: str | Path, cell_m: float) -> Path:
+def write_low_poly_panda(
+    data_path: str | Path, folder: str | Path, cell_m: float, *, link_cell_m: float | None = None
+) -> Path:
     """Write ``folder/panda_low_poly.urdf``: pybullet_data's Panda with each visual mesh simplified (``simplify_obj``)
     and written beside it; every other mesh, material and texture is read from ``data_path``. Returns the URDF path.
+
+    cell_m: the cell of the hand, the fingers and the wrist (``link6``); link_cell_m: that of the shoulder to the
+    forearm (``ARM_LINKS``; None: ``cell_m``).
     """
     src = Path(data_path) / PANDA_FOLDER
     out = Path(folder) / "panda_low_poly"
@@ -112,7 +119,8 @@ def write_low_poly_panda(data_path: str | Path, folder: str | Path, cell_m: floa
     urdf = (src / "panda.urdf").read_text()
     for name in sorted(set(re.findall(re.escape(_VISUAL) + r"([\w.]+\.obj)", urdf))):
         mesh = (src / "meshes" / "visual" / name).read_text()
-        (out / name).write_text(_simplified(str(src / "meshes" / "visual" / name), cell_m))
+        cell = link_cell_m if link_cell_m is not None and name in ARM_LINKS else cell_m
+        (out / name).write_text(_simplified(str(src / "meshes" / "visual" / name), cell))
         for mtl in re.findall(r"^mtllib\s+(\S+)", mesh, flags=re.M):
             (out / mtl).write_text((src / "meshes" / "visual" / mtl).read_text())
     for texture in (src / "meshes" / "visual").glob("*.png"):

@@ -60,6 +60,9 @@ class SimConfig(Params):
     arm_visual_cell_m: float = Field(
         0.012, ge=0, le=0.05, description="the robot camera draws the arm simplified to this cell (0: as pybullet_data)"
     )
+    arm_link_visual_cell_m: float = Field(
+        0.03, ge=0, le=0.05, description="... and its shoulder to forearm (link1-5) to this one (0: arm_visual_cell_m)"
+    )
     camera_layers: bool = Field(
         True, description="the tiny renderer draws the still table and floor once, the arm and cup every view"
     )

@@ -115,7 +115,8 @@ class Stage:
             plane = str(write_floor(data, folder, tiles, cfg.floor_tile_m))
         panda = "franka_panda/panda.urdf"
         if cfg.arm_visual_cell_m > 0:
-            panda = str(write_low_poly_panda(data, folder, cfg.arm_visual_cell_m))
+            links = cfg.arm_link_visual_cell_m or None
+            panda = str(write_low_poly_panda(data, folder, cfg.arm_visual_cell_m, link_cell_m=links))
         c.loadURDF(plane, [0.0, 0.0, -TABLE_HEIGHT_M])
         self.table = c.loadURDF(
             "table/table.urdf",

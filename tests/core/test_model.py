@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from view_core.errors import ShapeError
-from view_core.model import Box, Camera, ObjectTrack, Plan, Prior, Scene, SceneObject, Trajectory
+from view_core.model import Box, Camera, ObjectTrack, Plan, Prior, RolloutResult, Scene, SceneObject, Trajectory
 
 
 def look_at_camera() -> Camera:
@@ -97,3 +97,20 @@ def test_a_scene_has_no_other_objects_unless_given_and_checks_them():
             SceneObject(**{**base, **edit})
     with pytest.raises(ShapeError, match="Scene.others: expected SceneObject"):
         Scene(object_position_m=[0.5, 0.0, 0.05], others=[base])
+
+
+def test_a_rollouts_metres_per_pixel_are_per_row_and_positive_nan_where_unmeasured():
+    base = dict(
+        ee_positions_m=np.zeros((2, 3)),
+        object_positions_m=np.zeros((2, 3)),
+        holding=[False, False],
+        object_start_m=np.zeros(3),
+        object_final_m=np.zeros(3),
+        object_upright=True,
+    )
+    r = RolloutResult(**base, object_m_per_px=[0.004, np.nan])
+    assert r.object_m_per_px.dtype == np.float64 and np.isnan(r.object_m_per_px[1])
+    with pytest.raises(ShapeError, match="object_m_per_px"):
+        RolloutResult(**base, object_m_per_px=[0.004])
+    with pytest.raises(ShapeError, match="object_m_per_px: metres per pixel must be > 0"):
+        RolloutResult(**base, object_m_per_px=[0.004, 0.0])

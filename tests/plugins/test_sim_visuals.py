@@ -8,7 +8,7 @@ import pybullet_data
 import pytest
 from test_sim_world_others import OTHERS
 from viewil_sim import PandaWorld
-from viewil_sim.arm_mesh import simplify_obj, write_low_poly_panda
+from viewil_sim.arm_mesh import ARM_LINKS, simplify_obj, write_low_poly_panda
 from viewil_sim.camera import FAR_M, NEAR_M, CameraRig
 from viewil_sim.floor import visible_tiles
 from viewil_sim.stage import TABLE_HEIGHT_M, TABLE_TOP_M
@@ -122,6 +122,16 @@ def test_the_low_poly_panda_has_a_tenth_of_the_triangles_and_the_same_links(tmp_
     # only mesh paths differ: the same lines once every filename attribute is blanked
     blank = re.compile(r'filename="[^"]*"')
     assert blank.sub("", copy) == blank.sub("", original)
+
+
+def test_the_shoulder_to_forearm_links_take_their_own_cell(tmp_path):
+    data = pybullet_data.getDataPath()
+    fine = write_low_poly_panda(data, tmp_path / "fine", 0.012).parent
+    mixed = write_low_poly_panda(data, tmp_path / "mixed", 0.012, link_cell_m=0.03).parent
+    faces = lambda folder, name: (folder / name).read_text().count("\nf ")  # noqa: E731
+    assert ARM_LINKS and all(faces(mixed, name) < faces(fine, name) / 3 for name in ARM_LINKS)
+    for name in ("hand.obj", "finger.obj", "link6.obj"):  # what may cover an object keeps the fine cell
+        assert (mixed / name).read_text() == (fine / name).read_text()
 
 
 # the cut floor ------------------------------------------------------------------------------------------------
@@ -241,6 +251,9 @@ def test_the_same_plan_gives_bit_identical_views(default):
 
 
 def test_the_low_poly_arm_draws_its_dark_parts(detailed, default):
-    # the collision meshes would draw the arm in one grey; the simplified visuals keep the dark joints
+    # the collision meshes would draw the arm in one grey; the simplified visuals keep the dark joints at the 12 mm
+    # cell, and the shoulder to forearm drawn coarser (docs/decisions.md#sim.arm_link_visual_cell_m) keep fewer
     dark = lambda rgb: int((rgb.max(axis=-1) < 70).sum())  # noqa: E731
-    assert dark(default.waypoint_rgb[0]) > 0.6 * dark(detailed.waypoint_rgb[0]) > 0
+    fine = rollout(arm_link_visual_cell_m=0.0)
+    assert dark(fine.waypoint_rgb[0]) > 0.6 * dark(detailed.waypoint_rgb[0]) > 0
+    assert dark(fine.waypoint_rgb[0]) > dark(default.waypoint_rgb[0]) > 0
