@@ -497,6 +497,16 @@ class RobotHost:
                 f"  place the object at x {x:.3f} y {y:.3f} z {z:.3f} m (base frame), yaw "
                 f"{np.degrees(req.scene.object_yaw_rad):.0f} deg"
             )
+            if req.scene.others:
+                # the recording's other objects: the robot camera sees them and the arm may touch them
+                lines.append(f"  and the other {len(req.scene.others)} as recorded:")
+            for other in req.scene.others:
+                ox, oy, oz = (float(v) for v in other.position_m)
+                size = " x ".join(f"{v:.3f}" for v in other.size_m)
+                lines.append(
+                    f"    {other.name} ({other.role}, {other.shape} {size} m) at x {ox:.3f} y {oy:.3f} z {oz:.3f} m, "
+                    f"yaw {np.degrees(other.yaw_rad):.0f} deg"
+                )
         how = f"send reset-done to {key(self.config.name, 'reset-done')}"
         if self._prompt_in is not None:
             how = f"press Enter here, or {how}"

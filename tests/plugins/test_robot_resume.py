@@ -33,7 +33,7 @@ from viewil_sim import PandaWorld
 from view_core.config import LearnConfig
 from view_core.demo_record import HumanDemo
 from view_core.learn import run_trial
-from view_core.model import Plan, Scene
+from view_core.model import Plan, Scene, SceneObject
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "robot" / "host-sim.toml"
 #: ~7 s of simulated motion (four crossings of the workspace)
@@ -164,7 +164,15 @@ def test_a_person_reset_prompts_at_the_host_and_enter_confirms_it(caplog):
     h, port = make_host(reset=reset, prompt_in=prompt_in, prompt_out=out)
     with h, ZenohRobot(connect=(f"tcp/127.0.0.1:{port}",)) as robot, caplog.at_level(logging.WARNING):
         done = threading.Event()
-        scene = Scene(object_position_m=np.array([0.5, 0.05, 0.02]), object_yaw_rad=0.0)
+        box = SceneObject(
+            name="blue-box",
+            shape="box",
+            size_m=(0.04, 0.05, 0.06),
+            rgba=(0.1, 0.2, 0.8, 1.0),
+            position_m=np.array([0.42, -0.1, 0.03]),
+            yaw_rad=np.pi / 2,
+        )
+        scene = Scene(object_position_m=np.array([0.5, 0.05, 0.02]), object_yaw_rad=0.0, others=(box,))
         th = threading.Thread(target=lambda: (robot.reset(seed=1, scene=scene), done.set()), daemon=True)
         th.start()
         t0 = time.monotonic()
@@ -174,6 +182,9 @@ def test_a_person_reset_prompts_at_the_host_and_enter_confirms_it(caplog):
         assert not done.is_set()
         text = out.getvalue()
         assert "put the red cube on the cross" in text and "x 0.500 y 0.050 z 0.020" in text
+        # the recording's other objects are set up too: the robot camera sees them
+        assert "and the other 1 as recorded:" in text
+        assert "blue-box (distractor, box 0.040 x 0.050 x 0.060 m) at x 0.420 y -0.100 z 0.030 m, yaw 90 deg" in text
         assert "press Enter here" in text
         os.write(write_fd, b"\n")
         th.join(10)
