@@ -71,6 +71,12 @@ class SplitExplorer(Explorer):
         (child,) = self._opt_seq.spawn(1)
         return self.registry.create(Optimizer, name, bounds, seed=child, x0=np.asarray(x0), **params)
 
+    def _done_errors(self, feedback: Feedback) -> np.ndarray:
+        """(M,) metres, per row, what the task phase's done test (freeze, thaw, solved) measures: here the observed 3-D
+        object error; the paper's arm overrides it (``viewil_explore.view``, docs/decisions.md#split.done_on).
+        """
+        return np.asarray(feedback.object_error_m, dtype=np.float64)
+
     def _task_values(self, feedback: Feedback) -> np.ndarray:
         """(M,) what the task optimizers maximise per row: the reward, or minus the object error in metres."""
         return feedback.rewards if self.params.task_objective == "reward" else -np.asarray(feedback.object_error_m)
@@ -146,7 +152,7 @@ class SplitExplorer(Explorer):
                 self._grasp_solved(feedback)
         else:
             assert self._task is not None
-            self._task.tell(self._task_values(feedback)[k:], feedback.object_error_m[k:])
+            self._task.tell(self._task_values(feedback)[k:], self._done_errors(feedback)[k:])
             self._drops = 0 if held else self._drops + 1
             if self._task.solved:
                 self._finish(feedback.plan)
@@ -177,7 +183,7 @@ class SplitExplorer(Explorer):
         err = np.full(task_rows.size, np.inf)
         pos[covered] = plan.positions_m[task_rows[covered]]
         rew[covered] = self._task_values(feedback)[task_rows[covered]]
-        err[covered] = feedback.object_error_m[task_rows[covered]]
+        err[covered] = self._done_errors(feedback)[task_rows[covered]]
         self._task.prefeed(covered, pos, rew, err)
         if self._task.solved:
             self._finish(plan)
@@ -201,6 +207,7 @@ class SplitExplorer(Explorer):
         """
         hand = np.asarray(feedback.rollout.ee_positions_m)
         obj = np.asarray(feedback.rollout.object_positions_m)
+        errors = self._done_errors(feedback)
         demo = np.asarray(self.problem.subtask.prior.obj.positions_m)
         gripper = np.asarray(self.problem.subtask.prior.hand.gripper)
         held = np.asarray(feedback.holding, dtype=bool) & (not feedback.object_lost)
@@ -214,7 +221,7 @@ class SplitExplorer(Explorer):
                 continue
             if gripper[row] < 0.5:
                 release = j
-            if row < m and feedback.object_error_m[row] < self.params.freeze_m:
+            if row < m and errors[row] < self.params.freeze_m:
                 continue
             held_so_far = np.flatnonzero(held[: min(row, m - 1) + 1])
             if held_so_far.size == 0:

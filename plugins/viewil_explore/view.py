@@ -10,7 +10,6 @@ see along the camera's line of sight (``done_on``, docs/decisions.md#split.done_
 
 from __future__ import annotations
 
-from dataclasses import replace
 from functools import cached_property
 from typing import Any, ClassVar
 
@@ -31,16 +30,14 @@ __all__ = ["SplitBOExplorer", "ViewExplorer", "ViewilExplorer"]
 class _DoneOnReward(SplitExplorer):
     """The paper's split: the done test measures the distance its task optimizers maximise (module docstring)."""
 
-    def _tell(self, feedback: Feedback) -> None:
-        super()._tell(self._done_feedback(feedback))
-
-    def _done_feedback(self, feedback: Feedback) -> Feedback:
-        """``feedback`` with the pixel reward's distance in metres as its object error, when that is optimised."""
+    def _done_errors(self, feedback: Feedback) -> np.ndarray:
+        """The pixel reward's distance in metres when that is what the task optimizers maximise, else the 3-D error."""
         p = self.params
-        if p.done_on != "objective" or p.task_objective != "reward" or self.problem.reward_unit != "px":
-            return feedback
-        distance = reward_distance_m(feedback)
-        return feedback if distance is None else replace(feedback, object_error_m=distance)
+        if p.done_on == "objective" and p.task_objective == "reward" and self.problem.reward_unit == "px":
+            distance = reward_distance_m(feedback)
+            if distance is not None:
+                return distance
+        return super()._done_errors(feedback)
 
 
 class ViewExplorer(_DoneOnReward):
