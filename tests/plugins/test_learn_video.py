@@ -8,7 +8,6 @@ import warnings
 
 import numpy as np
 import pytest
-from viewil_sim import PandaWorld
 from viewil_sim.renderer import EglUnavailableWarning
 
 from view_core.cli import main
@@ -19,14 +18,6 @@ from view_core.prior_extract import extract_prior
 from view_core.video_prior import RecordingCache, read_truth, scene_from_json
 
 VIDEO = dict(noise_model="none", noise_std_m=0.0, object_noise_std_m=0.0, reward_unit="m")
-
-
-@pytest.fixture(scope="module")
-def world():
-    w = PandaWorld()
-    w.connect()
-    yield w
-    w.close()
 
 
 @pytest.fixture(scope="module")

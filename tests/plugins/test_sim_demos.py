@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from viewil_sim import PandaWorld
 from viewil_sim.demos import allocate_intervals
 
 from view_core.model import Plan, Scene
@@ -11,14 +10,6 @@ from view_core.tasks import judge
 
 TASKS = ("pick", "push", "move")
 N_WAYPOINTS = {"pick": 3, "push": 3, "move": 4}
-
-
-@pytest.fixture(scope="module")
-def world():
-    w = PandaWorld()
-    w.connect()
-    yield w
-    w.close()
 
 
 def record(world, task, seed):

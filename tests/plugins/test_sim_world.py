@@ -19,14 +19,6 @@ CUP = np.array([0.5, 0.0, 0.05])
 GRASP_Z = 0.07  # the cup's centre + 2 cm: the palm clears the rim
 
 
-@pytest.fixture(scope="module")
-def world():
-    w = PandaWorld()
-    w.connect()
-    yield w
-    w.close()
-
-
 def pick_plan(cup_xy=(0.5, 0.0), *, dy=0.0):
     x, y = cup_xy
     return Plan(

@@ -45,14 +45,6 @@ SWEEP = Plan(
 )
 
 
-@pytest.fixture(scope="module")
-def world():
-    w = PandaWorld()
-    w.connect()
-    yield w
-    w.close()
-
-
 def positions(world):
     c, stage = world._stage.client, world._stage
     return np.array([c.getBasePositionAndOrientation(b)[0] for b in stage.others])
