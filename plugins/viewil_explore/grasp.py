@@ -86,9 +86,10 @@ class CVTGraspSearch(GraspSearch):
 
     centroids: (M, 3) metres, or a zero-argument function returning them, called at the first exploration, so a
     search that the first candidate ends never runs k-means (docs/decisions.md#grasp.lazy_centroids). origin_m: (3,)
-    the prior's grasp point, metres, with reward ``origin_reward`` (R_0). first_m: (3,) or None, a point asked before
-    anything else (the object's grasp estimate: docs/decisions.md#split.object_first), which then joins the visited
-    set like an explored centroid.
+    the prior's grasp point, metres, with reward ``origin_reward`` (R_0). first_m: (P, 3), (3,) or None, points asked
+    in order before anything else (the object's grasp estimate and the probes around it:
+    docs/decisions.md#split.object_first, #split.probe_steps_m), each of which then joins the visited set like an
+    explored centroid.
     """
 
     def __init__(
@@ -109,7 +110,8 @@ class CVTGraspSearch(GraspSearch):
         first_m: np.ndarray | None = None,
     ) -> None:
         self.box = box
-        self._first = None if first_m is None else box.clip(np.asarray(first_m, dtype=np.float64))
+        first = np.zeros((0, 3)) if first_m is None else np.asarray(first_m, dtype=np.float64).reshape(-1, 3)
+        self._first = [box.clip(row) for row in first]
         self._centroids = centroids
         self._pool: list[np.ndarray] | None = None
         self._points = [np.asarray(origin_m, dtype=np.float64)]
@@ -182,9 +184,9 @@ class CVTGraspSearch(GraspSearch):
     def ask(self) -> np.ndarray:
         """(3,) the next grasp candidate, metres."""
         self._begin_ask()
-        if self._first is not None:
+        if self._first:
             self.last_mode = "first"
-            return self._asked("explore", -1, self._first.copy())
+            return self._asked("explore", -1, self._first[0].copy())
         explore = self._rng.random() < self.p_explore()
         if explore and self._unvisited:
             row = self._sampler.select(self.unvisited, self.visited)
@@ -218,7 +220,7 @@ class CVTGraspSearch(GraspSearch):
         r = float(reward)
         if mode == "explore":
             if index < 0:
-                self._first = None
+                del self._first[0]
             else:
                 del self._unvisited[index]
             self._points.append(x)

@@ -61,7 +61,21 @@ class SplitParams(Params):
     )
     correct_start: bool = Field(False, description="task rows start where the held object lands on the demonstration")
     object_first: bool = Field(False, description="the grasp search tries the object's grasp estimate first")
+    probe_steps_m: tuple[float, ...] = Field(
+        (), description="with object_first, probes this far either side of the object probe along probe_axis, m"
+    )
+    probe_axis: tuple[float, float, float] = Field(
+        (0.0, 1.0, 0.0), description="the gripper's closing direction, base frame (the Panda's top-down grasp: y)"
+    )
     direct_approach: bool = Field(False, description="approach rows before the grasp are held at the start")
+
+    @model_validator(mode="after")
+    def _probes(self) -> SplitParams:
+        if any(step <= 0 for step in self.probe_steps_m):
+            raise ValueError(f"probe_steps_m: every step must be > 0 m, got {self.probe_steps_m}")
+        if not any(self.probe_axis):
+            raise ValueError("probe_axis: must not be the zero vector")
+        return self
 
     def task_optimizer_settings(self) -> dict[str, Any]:
         """The task optimizer's parameters, with ``TASK_OPTIMIZER_DEFAULTS`` when none are given."""
@@ -123,6 +137,7 @@ class UnifiedBOParams(Params):
 #: (campaigns/departures.toml). ``alpha`` goes with ``variation_scale``: it is a fraction of |R_0| there.
 VIEWIL_DEPARTURES: dict[str, Any] = {
     "object_first": True,
+    "probe_steps_m": (0.015, 0.03),
     "correct_start": True,
     "direct_approach": True,
     "local_objective": "variation",

@@ -91,6 +91,20 @@ class SplitExplorer(Explorer):
         return self.box.clip(self.problem.subtask.object_grasp_m) if self.params.object_first else None
 
     @property
+    def probes(self) -> np.ndarray:
+        """(P, 3) metres, what the grasp search asks before anything else: the object probe, then for each of
+        ``probe_steps_m`` a point that far on either side of it along the gripper's closing axis (inside B), in that
+        order; (0, 3) without ``object_first`` (docs/decisions.md#split.probe_steps_m).
+        """
+        first = self.first_probe
+        if first is None:
+            return np.zeros((0, 3))
+        axis = np.asarray(self.params.probe_axis, dtype=np.float64)
+        axis = axis / np.linalg.norm(axis)
+        offsets = [0.0] + [sign * step for step in self.params.probe_steps_m for sign in (1.0, -1.0)]
+        return np.array([self.box.clip(first + d * axis) for d in offsets])
+
+    @property
     def grasp_search(self) -> GraspSearch | None:
         """The grasp search (None before rollout 1 is told or when the prior's grasp held)."""
         return self._search

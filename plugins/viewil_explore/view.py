@@ -85,7 +85,7 @@ class ViewExplorer(_DoneOnReward):
             gamma=p.gamma,
             epsilon_m=p.epsilon_m,
             objective=p.local_objective,
-            first_m=self.first_probe,
+            first_m=self.probes,
         )
 
 

@@ -114,6 +114,18 @@ def test_a_first_point_is_proposed_before_any_draw_and_joins_the_visited_set():
     assert np.array_equal(sampler.calls[0][1], [ORIGIN, [0.45, 0.2, 0.7]])  # the sampler sees both points
 
 
+def test_several_first_points_are_proposed_in_order_before_the_sampler():
+    sampler = FirstSampler()
+    firsts = np.array([[0.45, 0.1, 0.7], [0.45, 0.115, 0.7], [0.45, 0.085, 0.7]])
+    s = search(CENTROIDS, sampler=sampler, first_m=firsts)
+    for k, point in enumerate(firsts):
+        assert np.array_equal(s.ask(), point) and s.last_mode == "first"
+        s.tell(-0.05 - k)
+    assert sampler.calls == [] and np.array_equal(s.visited, [ORIGIN, *firsts])
+    explore(s, [-0.1])
+    assert np.array_equal(sampler.calls[0][1], [ORIGIN, *firsts])
+
+
 def test_order_is_enforced():
     s = search(CENTROIDS)
     with pytest.raises(AskTellOrderError, match="without calling ask"):

@@ -21,6 +21,7 @@ from view_core.registry import Registry
 #: the paper's values (section 4.3, Algorithms 3-4), written out here on purpose: the test is that the code says so
 PAPER = {
     "object_first": False,
+    "probe_steps_m": (),
     "correct_start": False,
     "direct_approach": False,
     "local_objective": "reward",
@@ -64,6 +65,25 @@ def test_viewil_defaults_are_views_with_the_departures_field_by_field():
     reg = Registry()
     ex = reg.create("explorers", "viewil", problem(), registry=reg, seed=0)
     assert type(ex) is ViewilExplorer and ex.params.model_dump() == ViewilParams().model_dump()
+
+
+def test_probes_lie_either_side_of_the_object_probe_along_the_closing_axis():
+    reg = Registry()
+    il = reg.create("explorers", "viewil", problem(), registry=reg, seed=0)
+    first = il.first_probe
+    assert il.probes.shape == (5, 3) and np.array_equal(il.probes[0], first)
+    steps = [0.015, -0.015, 0.03, -0.03]  # viewil's probe_steps_m, each on both sides, along y
+    assert np.allclose(il.probes[1:] - first, [[0.0, d, 0.0] for d in steps])
+    tilted = reg.create(
+        "explorers", "viewil", problem(), registry=reg, seed=0, probe_steps_m=(0.02,), probe_axis=(1.0, 1.0, 0.0)
+    )
+    assert np.allclose(tilted.probes[1:] - first, [[0.02 / np.sqrt(2)] * 2 + [0.0], [-0.02 / np.sqrt(2)] * 2 + [0.0]])
+    assert reg.create("explorers", "view", problem(), registry=reg, seed=0).probes.shape == (0, 3)
+    assert reg.create("explorers", "viewil", problem(), registry=reg, seed=0, object_first=False).probes.shape == (0, 3)
+    with pytest.raises(ValidationError, match="must be > 0"):
+        ViewilParams(probe_steps_m=(0.01, 0.0))
+    with pytest.raises(ValidationError, match="zero vector"):
+        ViewilParams(probe_axis=(0.0, 0.0, 0.0))
 
 
 def test_departed_keeps_each_fields_description_and_bounds():
