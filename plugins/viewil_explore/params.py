@@ -64,6 +64,9 @@ class SplitParams(Params):
     probe_steps_m: tuple[float, ...] = Field(
         (), description="with object_first, probes this far either side of the object probe along probe_axis, m"
     )
+    probe_side_steps_m: tuple[float, ...] = Field(
+        (), description="and each of those again this far either side across probe_axis, horizontally, m"
+    )
     probe_axis: tuple[float, float, float] = Field(
         (0.0, 1.0, 0.0), description="the gripper's closing direction, base frame (the Panda's top-down grasp: y)"
     )
@@ -71,10 +74,11 @@ class SplitParams(Params):
 
     @model_validator(mode="after")
     def _probes(self) -> SplitParams:
-        if any(step <= 0 for step in self.probe_steps_m):
-            raise ValueError(f"probe_steps_m: every step must be > 0 m, got {self.probe_steps_m}")
-        if not any(self.probe_axis):
-            raise ValueError("probe_axis: must not be the zero vector")
+        for name in ("probe_steps_m", "probe_side_steps_m"):
+            if any(step <= 0 for step in getattr(self, name)):
+                raise ValueError(f"{name}: every step must be > 0 m, got {getattr(self, name)}")
+        if not any(self.probe_axis[:2]):
+            raise ValueError(f"probe_axis: must have a horizontal part, got {self.probe_axis}")
         return self
 
     def task_optimizer_settings(self) -> dict[str, Any]:
@@ -138,6 +142,7 @@ class UnifiedBOParams(Params):
 VIEWIL_DEPARTURES: dict[str, Any] = {
     "object_first": True,
     "probe_steps_m": (0.015, 0.03),
+    "probe_side_steps_m": (0.025,),
     "correct_start": True,
     "direct_approach": True,
     "local_objective": "variation",

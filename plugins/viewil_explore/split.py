@@ -92,17 +92,30 @@ class SplitExplorer(Explorer):
 
     @property
     def probes(self) -> np.ndarray:
-        """(P, 3) metres, what the grasp search asks before anything else: the object probe, then for each of
-        ``probe_steps_m`` a point that far on either side of it along the gripper's closing axis (inside B), in that
-        order; (0, 3) without ``object_first`` (docs/decisions.md#split.probe_steps_m).
+        """(P, 3) metres, what the grasp search asks before anything else, in order: the object probe; the probe moved
+        each of ``probe_steps_m`` either way along the gripper's closing axis; then the same line of points moved each
+        of ``probe_side_steps_m`` either way across that axis, horizontally (all inside B). (0, 3) without
+        ``object_first`` (docs/decisions.md#split.probe_steps_m).
         """
         first = self.first_probe
         if first is None:
             return np.zeros((0, 3))
-        axis = np.asarray(self.params.probe_axis, dtype=np.float64)
-        axis = axis / np.linalg.norm(axis)
-        offsets = [0.0] + [sign * step for step in self.params.probe_steps_m for sign in (1.0, -1.0)]
-        return np.array([self.box.clip(first + d * axis) for d in offsets])
+        p = self.params
+        closing = np.asarray(p.probe_axis, dtype=np.float64)
+        closing = closing / np.linalg.norm(closing)
+        side = np.cross([0.0, 0.0, 1.0], closing)
+        side = side / np.linalg.norm(side)
+
+        def both_ways(steps: tuple[float, ...]) -> list[float]:
+            return [0.0] + [sign * step for step in steps for sign in (1.0, -1.0)]
+
+        return np.array(
+            [
+                self.box.clip(first + a * side + c * closing)
+                for a in both_ways(p.probe_side_steps_m)
+                for c in both_ways(p.probe_steps_m)
+            ]
+        )
 
     @property
     def grasp_search(self) -> GraspSearch | None:

@@ -217,7 +217,8 @@ def test_shipped_campaigns_match_the_paper_studies():
     assert switched == set(VIEWIL_DEPARTURES)  # every departure has its own arm
     assert arms(dep)["viewil"] == ("viewil", "px") and arms(dep)["view"] == ("view", "m")
     probes = dep.variants["object-first-probes"]["explorer_params"]  # the probes need the probe they lie around
-    assert probes["object_first"] is True and tuple(probes["probe_steps_m"]) == VIEWIL_DEPARTURES["probe_steps_m"]
+    assert probes["object_first"] is True
+    assert all(tuple(probes[k]) == VIEWIL_DEPARTURES[k] for k in ("probe_steps_m", "probe_side_steps_m"))
     obj = load_spec(CAMPAIGNS / "object-noise.toml")
     assert {0.01, 0.02, 0.03, 0.05} <= set(obj.axes["object_noise_std_m"]) and set(arms(obj)) == {"view", "viewil"}
     quick = load_spec(CAMPAIGNS / "quick.toml")

@@ -22,6 +22,7 @@ from view_core.registry import Registry
 PAPER = {
     "object_first": False,
     "probe_steps_m": (),
+    "probe_side_steps_m": (),
     "correct_start": False,
     "direct_approach": False,
     "local_objective": "reward",
@@ -67,23 +68,35 @@ def test_viewil_defaults_are_views_with_the_departures_field_by_field():
     assert type(ex) is ViewilExplorer and ex.params.model_dump() == ViewilParams().model_dump()
 
 
-def test_probes_lie_either_side_of_the_object_probe_along_the_closing_axis():
+def test_probes_lie_either_side_of_the_object_probe_along_the_closing_axis_then_across_it():
     reg = Registry()
     il = reg.create("explorers", "viewil", problem(), registry=reg, seed=0)
     first = il.first_probe
-    assert il.probes.shape == (5, 3) and np.array_equal(il.probes[0], first)
-    steps = [0.015, -0.015, 0.03, -0.03]  # viewil's probe_steps_m, each on both sides, along y
-    assert np.allclose(il.probes[1:] - first, [[0.0, d, 0.0] for d in steps])
+    line = [0.0, 0.015, -0.015, 0.03, -0.03]  # viewil's probe_steps_m, each on both sides, along y (closing)
+    across = [0.0, -0.025, 0.025]  # probe_side_steps_m along z x y = -x, then the other way
+    want = [[a, c, 0.0] for a in across for c in line]
+    assert il.probes.shape == (15, 3) and np.array_equal(il.probes[0], first)
+    assert np.allclose(il.probes - first, want)
     tilted = reg.create(
-        "explorers", "viewil", problem(), registry=reg, seed=0, probe_steps_m=(0.02,), probe_axis=(1.0, 1.0, 0.0)
+        "explorers",
+        "viewil",
+        problem(),
+        registry=reg,
+        seed=0,
+        probe_steps_m=(0.02,),
+        probe_side_steps_m=(),
+        probe_axis=(1.0, 1.0, 0.5),
     )
-    assert np.allclose(tilted.probes[1:] - first, [[0.02 / np.sqrt(2)] * 2 + [0.0], [-0.02 / np.sqrt(2)] * 2 + [0.0]])
+    along = np.array([1.0, 1.0, 0.5]) / 1.5
+    assert np.allclose(tilted.probes - first, [0.0 * along, 0.02 * along, -0.02 * along])
     assert reg.create("explorers", "view", problem(), registry=reg, seed=0).probes.shape == (0, 3)
     assert reg.create("explorers", "viewil", problem(), registry=reg, seed=0, object_first=False).probes.shape == (0, 3)
-    with pytest.raises(ValidationError, match="must be > 0"):
+    with pytest.raises(ValidationError, match="probe_steps_m: every step must be > 0"):
         ViewilParams(probe_steps_m=(0.01, 0.0))
-    with pytest.raises(ValidationError, match="zero vector"):
-        ViewilParams(probe_axis=(0.0, 0.0, 0.0))
+    with pytest.raises(ValidationError, match="probe_side_steps_m: every step must be > 0"):
+        ViewilParams(probe_side_steps_m=(-0.01,))
+    with pytest.raises(ValidationError, match="horizontal part"):
+        ViewilParams(probe_axis=(0.0, 0.0, 1.0))
 
 
 def test_departed_keeps_each_fields_description_and_bounds():
