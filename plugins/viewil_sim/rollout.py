@@ -4,7 +4,8 @@ From wherever the hand is (home after a reset), for each waypoint i, clipped int
 - the gripper goes open -> closed at i (a grasp): straight to a pre-grasp ``pregrasp_height_m`` above it, a guarded
   vertical descent (stops when the robot-cup contact force exceeds ``guard_force_n``), close with the arm frozen where
   it stopped (until the fingers stop, within ``close_min_s`` to ``close_s``);
-- it goes closed -> open at i (a release): straight to it, open for ``open_s``, retreat straight up
+- it goes closed -> open at i (a release): straight to it (with ``place_before_release``, then straight down to the
+  carry floor below, so the cup is set down rather than dropped), open for ``open_s``, retreat straight up
   ``retreat_height_m`` so the fingers do not drag the cup, and hold still ``settle_s``;
 - otherwise straight to it.
 
@@ -124,9 +125,15 @@ def execute_plan(
                     here = up
                 drv.move(here, target)
                 here = target
+                if opens and cfg.place_before_release and here[2] > carry_floor_z:
+                    # set the cup down rather than drop it (docs/decisions.md#sim.place_before_release)
+                    down = here.copy()
+                    down[2] = carry_floor_z
+                    drv.move(here, down)
+                    here = down
                 if opens:
                     arm.set_gripper(closed=False)
-                    drv.hold(target, cfg.open_s)
+                    drv.hold(here, cfg.open_s)
             if opens:
                 if cfg.retreat_height_m > 0:
                     up = here.copy()

@@ -243,6 +243,26 @@ def test_a_release_opens_and_retreats_so_the_cup_stays_placed(world):
     assert ok, why
 
 
+def test_a_release_high_above_the_table_drops_the_cup_unless_it_is_placed_first(world):
+    # the release row 15 cm up: opened there, the cup falls; with place_before_release the hand first goes straight
+    # down to the carry floor (the cup 0.5 cm over the table) and sets it down where the row is
+    plan = Plan(
+        positions_m=[[0.42, 0.0, 0.32], [0.5, 0.0, GRASP_Z], [0.5, 0.1, 0.2], [0.5, 0.2, GRASP_Z + 0.15]],
+        gripper=[0, 1, 1, 0],
+        index=[0, 1, 2, 3],
+    )
+    dropped = run(world, plan)
+    with PandaWorld(place_before_release=True) as w:
+        placed = run(w, plan)
+    assert placed.holding.tolist() == [False, True, True, False]
+    assert placed.object_upright and np.allclose(placed.object_final_m[:2], [0.5, 0.2], atol=0.02)
+    assert abs(placed.object_final_m[2] - placed.object_start_m[2]) < 0.005
+    # the hand let go at the carry floor and retreated 10 cm from there, not from the row's 15 cm up
+    assert placed.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.005 + 0.10, abs=0.015)
+    assert dropped.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.15 + 0.10, abs=0.015)
+    assert not dropped.holding[-1]  # the default world opened where the row is; the cup fell from there
+
+
 def test_the_grasp_goes_on_once_the_fingers_have_stopped():
     # at most close_s, at least close_min_s: with both at 0.5 s every grasp waits the full 0.5 s (120 steps)
     with PandaWorld() as quick, PandaWorld(close_min_s=0.5) as full:
