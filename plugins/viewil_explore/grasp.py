@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from view_core.arrays import as_array
 from view_core.asktell import AskTell
 from view_core.errors import AskTellOrderError, ConfigError, PluginContractError
 from view_core.interfaces import Optimizer, Sampler
@@ -110,7 +111,11 @@ class CVTGraspSearch(GraspSearch):
         first_m: np.ndarray | None = None,
     ) -> None:
         self.box = box
-        first = np.zeros((0, 3)) if first_m is None else np.asarray(first_m, dtype=np.float64).reshape(-1, 3)
+        first = (
+            np.zeros((0, 3))
+            if first_m is None
+            else as_array("CVTGraspSearch.first_m", np.atleast_2d(np.asarray(first_m, dtype=np.float64)), (None, 3))
+        )
         self._first = [box.clip(row) for row in first]
         self._centroids = centroids
         self._pool: list[np.ndarray] | None = None

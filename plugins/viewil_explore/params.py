@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 from typing import Any, Literal, TypeVar
 
+import numpy as np
 from pydantic import Field, create_model, model_validator
 
 from view_core.params import Params, plugin_field, plugin_params_field
@@ -30,6 +31,10 @@ __all__ = [
 #: the paper gives no alpha; with its sigma (normalised by the largest variation) p_explore is alpha once any
 #: candidate has changed the reward (docs/decisions.md#view.alpha)
 ALPHA = 0.1
+
+#: a probe further than this from the object probe is a search of B, not a probe around an estimate (a unit slip:
+#: centimetres given as metres)
+MAX_PROBE_STEP_M = 0.1
 
 #: parameters used when ``task_optimizer_params`` is None, per optimizer plugin (others get the plugin's defaults)
 TASK_OPTIMIZER_DEFAULTS: dict[str, dict[str, Any]] = {"bo": {"kappa": 1.0}}
@@ -61,25 +66,7 @@ class SplitParams(Params):
     )
     correct_start: bool = Field(False, description="task rows start where the held object lands on the demonstration")
     object_first: bool = Field(False, description="the grasp search tries the object's grasp estimate first")
-    probe_steps_m: tuple[float, ...] = Field(
-        (), description="with object_first, probes this far either side of the object probe along probe_axis, m"
-    )
-    probe_side_steps_m: tuple[float, ...] = Field(
-        (), description="and each of those again this far either side across probe_axis, horizontally, m"
-    )
-    probe_axis: tuple[float, float, float] = Field(
-        (0.0, 1.0, 0.0), description="the gripper's closing direction, base frame (the Panda's top-down grasp: y)"
-    )
     direct_approach: bool = Field(False, description="approach rows before the grasp are held at the start")
-
-    @model_validator(mode="after")
-    def _probes(self) -> SplitParams:
-        for name in ("probe_steps_m", "probe_side_steps_m"):
-            if any(step <= 0 for step in getattr(self, name)):
-                raise ValueError(f"{name}: every step must be > 0 m, got {getattr(self, name)}")
-        if not any(self.probe_axis[:2]):
-            raise ValueError(f"probe_axis: must have a horizontal part, got {self.probe_axis}")
-        return self
 
     def task_optimizer_settings(self) -> dict[str, Any]:
         """The task optimizer's parameters, with ``TASK_OPTIMIZER_DEFAULTS`` when none are given."""
@@ -106,11 +93,32 @@ class ViewParams(SplitParams):
     local_objective: Literal["variation", "reward"] = Field(
         "reward", description="what the local optimizer maximises: R or |R - R_0|"
     )
+    probe_steps_m: tuple[float, ...] = Field(
+        (), description="with object_first, probes this far either side of the object probe along probe_axis, m"
+    )
+    probe_side_steps_m: tuple[float, ...] = Field(
+        (), description="and each of those again this far either side across probe_axis, horizontally, m"
+    )
+    probe_axis: tuple[float, float, float] = Field(
+        (0.0, 1.0, 0.0), description="the gripper's closing direction, base frame (the Panda's top-down grasp: y)"
+    )
 
     @model_validator(mode="after")
     def _enough_samples(self) -> ViewParams:
         if self.n_samples < self.n_regions:
             raise ValueError(f"n_samples ({self.n_samples}) must be >= n_regions ({self.n_regions})")
+        return self
+
+    @model_validator(mode="after")
+    def _probes(self) -> ViewParams:
+        for name in ("probe_steps_m", "probe_side_steps_m"):
+            steps = getattr(self, name)
+            if any(not 0 < step <= MAX_PROBE_STEP_M for step in steps):
+                raise ValueError(f"{name}: every step must be in (0, {MAX_PROBE_STEP_M}] m, got {steps}")
+        if float(np.hypot(*self.probe_axis[:2])) < 1e-3 * float(np.linalg.norm(self.probe_axis)):
+            raise ValueError(
+                f"probe_axis: must be horizontal enough to have an across direction, got {self.probe_axis}"
+            )
         return self
 
 

@@ -91,33 +91,6 @@ class SplitExplorer(Explorer):
         return self.box.clip(self.problem.subtask.object_grasp_m) if self.params.object_first else None
 
     @property
-    def probes(self) -> np.ndarray:
-        """(P, 3) metres, what the grasp search asks before anything else, in order: the object probe; the probe moved
-        each of ``probe_steps_m`` either way along the gripper's closing axis; then the same line of points moved each
-        of ``probe_side_steps_m`` either way across that axis, horizontally (all inside B). (0, 3) without
-        ``object_first`` (docs/decisions.md#split.probe_steps_m).
-        """
-        first = self.first_probe
-        if first is None:
-            return np.zeros((0, 3))
-        p = self.params
-        closing = np.asarray(p.probe_axis, dtype=np.float64)
-        closing = closing / np.linalg.norm(closing)
-        side = np.cross([0.0, 0.0, 1.0], closing)
-        side = side / np.linalg.norm(side)
-
-        def both_ways(steps: tuple[float, ...]) -> list[float]:
-            return [0.0] + [sign * step for step in steps for sign in (1.0, -1.0)]
-
-        return np.array(
-            [
-                self.box.clip(first + a * side + c * closing)
-                for a in both_ways(p.probe_side_steps_m)
-                for c in both_ways(p.probe_steps_m)
-            ]
-        )
-
-    @property
     def grasp_search(self) -> GraspSearch | None:
         """The grasp search (None before rollout 1 is told or when the prior's grasp held)."""
         return self._search

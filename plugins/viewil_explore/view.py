@@ -67,6 +67,35 @@ class ViewExplorer(_DoneOnReward):
             self.box, n_regions=p.n_regions, n_samples=p.n_samples, seed=self._cvt_seq, n_init=p.kmeans_n_init
         )
 
+    @property
+    def probes(self) -> np.ndarray:
+        """(P, 3) metres, what the grasp search asks before anything else, in order: the object probe; the probe moved
+        each of ``probe_steps_m`` either way along the gripper's closing axis; then that line of points moved each of
+        ``probe_side_steps_m`` either way across the axis, horizontally. Each is clipped into B; a point that B's
+        edge makes equal to an earlier one, or to the prior's grasp point (rollout 1 tried it), is left out. (0, 3)
+        without ``object_first`` (docs/decisions.md#split.probe_steps_m).
+        """
+        first = self.first_probe
+        if first is None:
+            return np.zeros((0, 3))
+        p = self.params
+        closing = np.asarray(p.probe_axis, dtype=np.float64)
+        closing = closing / np.linalg.norm(closing)
+        side = np.cross([0.0, 0.0, 1.0], closing)
+        side = side / np.linalg.norm(side)
+
+        def both_ways(steps: tuple[float, ...]) -> list[float]:
+            return [0.0] + [sign * step for step in steps for sign in (1.0, -1.0)]
+
+        tried = [self._prior[self._g]]
+        points: list[np.ndarray] = []
+        for a in both_ways(p.probe_side_steps_m):
+            for c in both_ways(p.probe_steps_m):
+                x = self.box.clip(first + a * side + c * closing)
+                if not any(np.allclose(x, y, rtol=0.0, atol=1e-9) for y in tried + points):
+                    points.append(x)
+        return np.array(points).reshape(-1, 3)
+
     def _local_optimizer(self, bounds: Box, x0: np.ndarray) -> Optimizer:
         return self._optimizer(self.params.local_optimizer, dict(self.params.local_optimizer_params or {}), bounds, x0)
 
@@ -93,8 +122,8 @@ class SplitBOExplorer(_DoneOnReward):
     """The "ours-bo" ablation: VIEW's split and task phase, but the grasp is one plain optimizer over B.
 
     The grasp optimizer starts at the prior's grasp point (its value is known from rollout 1, so it is told without
-    a second rollout), or at the object's estimate with ``object_first``. No CVT, no sampler. Parameters:
-    ``SplitBOParams``.
+    a second rollout), or at the object's estimate with ``object_first``. No CVT, no sampler, no probes around the
+    object's estimate. Parameters: ``SplitBOParams``.
     """
 
     Params: ClassVar[type[SplitBOParams]] = SplitBOParams

@@ -125,8 +125,9 @@ def execute_plan(
                     here = up
                 drv.move(here, target)
                 here = target
-                if opens and cfg.place_before_release and here[2] > carry_floor_z:
-                    # set the cup down rather than drop it (docs/decisions.md#sim.place_before_release)
+                if opens and cfg.place_before_release and np.isfinite(carry_floor_z) and here[2] > carry_floor_z:
+                    # set the cup down rather than drop it; a plan that starts closed has no floor to go to
+                    # (docs/decisions.md#sim.place_before_release)
                     down = here.copy()
                     down[2] = carry_floor_z
                     drv.move(here, down)

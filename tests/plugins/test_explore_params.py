@@ -16,6 +16,7 @@ from viewil_explore.params import (
 from viewil_explore.view import ViewExplorer, ViewilExplorer
 
 from view_core.errors import ConfigError
+from view_core.model import Box
 from view_core.registry import Registry
 
 #: the paper's values (section 4.3, Algorithms 3-4), written out here on purpose: the test is that the code says so
@@ -91,12 +92,32 @@ def test_probes_lie_either_side_of_the_object_probe_along_the_closing_axis_then_
     assert np.allclose(tilted.probes - first, [0.0 * along, 0.02 * along, -0.02 * along])
     assert reg.create("explorers", "view", problem(), registry=reg, seed=0).probes.shape == (0, 3)
     assert reg.create("explorers", "viewil", problem(), registry=reg, seed=0, object_first=False).probes.shape == (0, 3)
-    with pytest.raises(ValidationError, match="probe_steps_m: every step must be > 0"):
+    with pytest.raises(ValidationError, match=r"probe_steps_m: every step must be in \(0, 0.1\] m"):
         ViewilParams(probe_steps_m=(0.01, 0.0))
-    with pytest.raises(ValidationError, match="probe_side_steps_m: every step must be > 0"):
+    with pytest.raises(ValidationError, match="probe_side_steps_m: every step must be in"):
         ViewilParams(probe_side_steps_m=(-0.01,))
-    with pytest.raises(ValidationError, match="horizontal part"):
-        ViewilParams(probe_axis=(0.0, 0.0, 1.0))
+    with pytest.raises(ValidationError, match="probe_steps_m: every step must be in"):
+        ViewilParams(probe_steps_m=(1.5,))  # centimetres given as metres
+    with pytest.raises(ValidationError, match="horizontal enough"):
+        ViewilParams(probe_axis=(1e-300, 0.0, 1.0))
+    with pytest.raises(ConfigError, match="probe_steps_m: unknown parameter"):  # ours-bo has no probes
+        reg.create("explorers", "ours-bo", problem(), registry=reg, seed=0, object_first=True, probe_steps_m=(0.02,))
+
+
+def test_probes_that_box_b_clips_onto_an_earlier_one_or_the_priors_grasp_are_left_out():
+    reg = Registry()
+    steps = {"probe_steps_m": (0.09, 0.1), "probe_side_steps_m": ()}
+    ex = reg.create("explorers", "view", problem(), registry=reg, seed=0, object_first=True, **steps)
+    first, box = ex.first_probe, ex.box
+    assert box.upper[1] - first[1] < 0.09 and first[1] - box.lower[1] < 0.09  # both steps reach past B's y faces
+    # so +9 and +10 cm clip onto the same face, as do -9 and -10 cm: three points, in their order
+    assert np.allclose(ex.probes, [first, [first[0], box.upper[1], first[2]], [first[0], box.lower[1], first[2]]])
+    prior_grasp = ex._prior[ex._g]
+    on_prior = reg.create(
+        "explorers", "view", problem(), registry=reg, seed=0, object_first=True, probe_steps_m=(0.02,)
+    )
+    on_prior.box = Box(lower=prior_grasp, upper=prior_grasp)  # B shrunk onto the prior's grasp point
+    assert on_prior.probes.shape == (0, 3)  # every probe clips onto it, and rollout 1 tried it
 
 
 def test_departed_keeps_each_fields_description_and_bounds():

@@ -530,3 +530,25 @@ def test_the_explorers_pass_their_variation_scale_to_the_grasp_search():
         p = ex.params
         want = p.alpha if name == "view" else float(np.clip(p.alpha * abs(r[0]) / top, 0.0, 1.0))
         assert ex.grasp_search.p_explore() == pytest.approx(min(want, 1.0)), name
+
+
+def test_viewil_asks_its_probes_in_order_after_the_object_probe_misses():
+    # a 2 cm camera bias puts the object probe off the 1.5 cm-wide grasp slab in some scenes: the grasp search then
+    # asks the probes around it, in their order, before anything of its own
+    probed = 0
+    for seed in range(6):
+        world, problem = setup(object_noise=0.02, seed=seed)
+        reg = Registry()
+        ex = reg.create("explorers", "viewil", problem, registry=reg, seed=seed, **FAST)
+        probes = ex.probes
+        assert probes.shape == (15, 3)  # viewil's 1 + 4 along the closing axis, then twice 5 across it
+        ex.tell(world.feedback(ex.ask()))  # the prior's replay
+        asked = []
+        while ex.phase == "grasp" and len(asked) < len(probes):
+            plan = ex.ask()
+            asked.append(plan.positions_m[problem.subtask.grasp_index])
+            fb = world.feedback(plan)
+            ex.tell(fb)
+        assert np.allclose(asked, probes[: len(asked)])
+        probed += len(asked) > 1
+    assert probed >= 2  # measured: 4 of these 6 scenes needed a probe past the object probe

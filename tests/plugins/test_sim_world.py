@@ -254,13 +254,25 @@ def test_a_release_high_above_the_table_drops_the_cup_unless_it_is_placed_first(
     dropped = run(world, plan)
     with PandaWorld(place_before_release=True) as w:
         placed = run(w, plan)
+    cfg = SimConfig()
     assert placed.holding.tolist() == [False, True, True, False]
     assert placed.object_upright and np.allclose(placed.object_final_m[:2], [0.5, 0.2], atol=0.02)
     assert abs(placed.object_final_m[2] - placed.object_start_m[2]) < 0.005
-    # the hand let go at the carry floor and retreated 10 cm from there, not from the row's 15 cm up
-    assert placed.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.005 + 0.10, abs=0.015)
-    assert dropped.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.15 + 0.10, abs=0.015)
-    assert not dropped.holding[-1]  # the default world opened where the row is; the cup fell from there
+    # the hand let go at the carry floor and retreated from there, not from the row 15 cm up (1.5 cm: the grasp's
+    # guard stop and the IK's tracking move the hand's height by up to ~1 cm)
+    retreat, floor = cfg.retreat_height_m, GRASP_Z + cfg.carry_clearance_m
+    assert placed.ee_positions_m[-1, 2] == pytest.approx(floor + retreat, abs=0.015)
+    assert dropped.ee_positions_m[-1, 2] == pytest.approx(GRASP_Z + 0.15 + retreat, abs=0.015)
+    assert not dropped.object_upright  # opened where the row is, the cup fell 15 cm and lies on its side
+
+
+def test_a_plan_that_starts_with_the_cup_held_and_releases_it_opens_in_place():
+    # no grasp in this plan, so no carry floor to set the cup down at: the release opens where its row is
+    with PandaWorld(place_before_release=True) as w:
+        held = run(w, pick_plan())
+        assert held.holding[-1]
+        res = w.execute(Plan(positions_m=[[0.5, 0.1, 0.2]], gripper=[0], index=[0]))
+    assert not res.holding[-1] and np.all(np.isfinite(res.ee_positions_m))
 
 
 def test_the_grasp_goes_on_once_the_fingers_have_stopped():
