@@ -28,7 +28,11 @@ Per waypoint row i:
   later row i, while the gripper stays closed, when it held at g and the object's position relative to the hand is
   still what it was at g, within ``follow_tol_m`` (it moved with the hand). Rows before the grasp and after a release
   are not held. (A closed hand that pushes an object along the table keeps it in front of its fingers: moving with the
-  hand alone does not tell holding from pushing, rising does.)
+  hand alone does not tell holding from pushing, rising does.) Where the robot reports its gripper's own sense
+  (``RolloutResult.fingers_blocked``: the closed fingers stopped on something, as a Robotiq's object detection says),
+  a row whose fingers closed fully holds nothing, whatever the camera shows (``gripper_sense``): a cup that slipped
+  out of a rim pinch and lies beside the closed hand, pushed along by it, otherwise reads as held
+  (docs/decisions.md#observer.grasp_check).
 
 Which rows are viewed (``rows_to_view``, what the learn loop asks the robot to render): rendering is most of a
 viewed rollout's cost, and the approach rows of a plan cannot move the object. Row 0 (the start, the object at
@@ -85,6 +89,9 @@ class CameraObserverConfig(Params):
     )
     follow_tol_m: float = Field(
         0.03, gt=0, le=1.0, description="how far the object may shift relative to the hand and still be held, m"
+    )
+    gripper_sense: bool = Field(
+        True, description="a closed hand whose fingers closed fully (the robot's fingers_blocked) holds nothing"
     )
 
 
@@ -245,6 +252,8 @@ class CameraObserver:
             pixels = _fill_nearest(pixels, seen)
         base_z = _fill_nearest(base_z, np.isfinite(base_z)) if np.isfinite(base_z).any() else points[:, 2]
         holding = self._holding(points, base_z, np.asarray(rollout.ee_positions_m), g)
+        if self.config.gripper_sense and rollout.fingers_blocked is not None:
+            holding &= rollout.fingers_blocked
         observed = replace(
             rollout,
             object_positions_m=points,

@@ -401,7 +401,9 @@ class RolloutResult:
     optical axis, NaN where there is no reading): the robot camera's view on arrival at those waypoints, when asked
     for (``execute(plan, waypoint_frames=...)``), else None (views without view_rows are of every row);
     object_m_per_px: (M,) metres, per row, of the object's least visible motion that shifts it one pixel in the camera
-    that observed it (a ``CameraObserver``'s reading), else None.
+    that observed it (a ``CameraObserver``'s reading), else None; fingers_blocked: (M,) bool, the gripper's own sense
+    on arrival at each row that its closed fingers stopped on something before closing fully (a Robotiq's object
+    detection; the simulated Panda's fingers held apart), or None where the robot does not report it.
     """
 
     ee_positions_m: np.ndarray
@@ -419,6 +421,7 @@ class RolloutResult:
     waypoint_rgb: np.ndarray | None = None
     waypoint_depth_m: np.ndarray | None = None
     object_m_per_px: np.ndarray | None = None
+    fingers_blocked: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -441,6 +444,9 @@ class RolloutResult:
             if np.any(scale <= 0):
                 raise ShapeError("RolloutResult.object_m_per_px: metres per pixel must be > 0")
             object.__setattr__(self, "object_m_per_px", scale)
+        if self.fingers_blocked is not None:
+            blocked = as_array("RolloutResult.fingers_blocked", self.fingers_blocked, (m,), dtype=bool)
+            object.__setattr__(self, "fingers_blocked", blocked)
         if (self.waypoint_rgb is None) != (self.waypoint_depth_m is None):
             raise ShapeError("RolloutResult: waypoint_rgb and waypoint_depth_m come together (both or neither)")
         if self.waypoint_rgb is not None and self.waypoint_depth_m is not None:

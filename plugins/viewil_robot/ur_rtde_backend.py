@@ -29,9 +29,10 @@ watched while the arm moves: a camera that stops delivering frames, or a view th
 camera's ``frame_timeout_s``, stops the arm (stopL) and aborts the plan with code "fault". Without a ``[camera]``
 the backend refuses ``render`` and ``waypoint_frames``.
 
-What the backend does not measure: the object. ``holding`` is the gripper's own object detection (Robotiq ``OBJ``
-1 or 2), while the object fields of the result carry the TCP track (``info["object_measured"] = False``),
-placeholders that a camera observer (``--observer camera``, on the views above) replaces. ``reset`` only homes the
+What the backend does not measure: the object. ``holding`` and ``fingers_blocked`` are the gripper's own object
+detection (Robotiq ``OBJ`` 1 or 2), while the object fields of the result carry the TCP track
+(``info["object_measured"] = False``), placeholders that a camera observer (``--observer camera``, on the views
+above) replaces. ``reset`` only homes the
 arm (a person sets the scene: the host's ``reset.mode = "person"``).
 
 ``RobotiqGripper`` speaks the URCap's ASCII protocol on port 63352: ``SET VAR VALUE [VAR VALUE ...]`` answered
@@ -437,6 +438,7 @@ class UrRtdeBackend(Backend):
             ee_positions_m=ee,
             object_positions_m=ee.copy(),
             holding=holding,
+            fingers_blocked=holding.copy(),  # the gripper's own object detection is all it knows of holding
             object_start_m=ee[0].copy(),
             object_final_m=ee[-1].copy(),
             object_upright=True,

@@ -351,6 +351,7 @@ class RolloutMsg(BaseModel):
     view_rows: Rows_ | None = None
     waypoint_rgb: WaypointRgb | None = None
     waypoint_depth_m: WaypointDepth | None = None
+    fingers_blocked: RowsBool | None = None
     info: Annotated[dict[str, Any], PlainValidator(_check_plain)]
 
     def to_rollout(self) -> RolloutResult:
@@ -369,6 +370,7 @@ class RolloutMsg(BaseModel):
             view_rows=None if self.view_rows is None else np.asarray(self.view_rows, dtype=np.int64),
             waypoint_rgb=self.waypoint_rgb,
             waypoint_depth_m=self.waypoint_depth_m,
+            fingers_blocked=self.fingers_blocked,
             info=dict(self.info),
         )
 
@@ -659,6 +661,9 @@ def rollout_to_wire(result: RolloutResult) -> dict[str, Any]:
         "waypoint_rgb": _maybe(None if result.waypoint_rgb is None else np.asarray(result.waypoint_rgb, np.uint8)),
         "waypoint_depth_m": _maybe(
             None if result.waypoint_depth_m is None else np.asarray(result.waypoint_depth_m, np.float32)
+        ),
+        "fingers_blocked": _maybe(
+            None if result.fingers_blocked is None else np.asarray(result.fingers_blocked, dtype=bool)
         ),
         "info": _plain(dict(result.info), "result.info"),
     }

@@ -44,6 +44,9 @@ class SimConfig(Params):
         False, description="a release first lowers the held cup straight down to the carry floor, then opens"
     )
     hold_force_n: float = Field(1.0, gt=0, description="least normal force on each finger for a pinch to hold")
+    blocked_opening_m: float = Field(
+        0.005, gt=0, lt=0.08, description="the gripper senses an object when its closed fingers stay this far apart"
+    )
     grasp_check_m: float = Field(
         0.03, ge=0, le=0.2, description="with waypoint views, a closed grasp is lifted this far before its sample"
     )

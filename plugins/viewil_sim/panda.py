@@ -111,6 +111,10 @@ class PandaArm:
         """The faster of the two fingers' joint speeds now, m/s (0 once they rest on an object or their stop)."""
         return max(abs(s[1]) for s in self.client.getJointStates(self.body, FINGER_JOINTS))
 
+    def finger_opening_m(self) -> float:
+        """The gap between the two fingers now, metres (0 closed on nothing, 0.08 fully open)."""
+        return float(sum(s[0] for s in self.client.getJointStates(self.body, FINGER_JOINTS)))
+
     def set_gripper(self, *, closed: bool, opening_m: float = FINGER_OPEN_M) -> None:
         """Command both fingers closed (squeezing with the grip force) or open, each ``opening_m`` from the centre
         (fully open by default; a scripted demonstrator pre-shapes the hand to the object's width).

@@ -17,7 +17,9 @@ table carries the cup just over the table top, and a release there sets it down
 a cup dragged while pressed into the table tips (docs/decisions.md#sim.rise_to_carry_floor).
 
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
-gripper action: hand position, cup position and pixel, holding (and the camera's RGB-D view when asked for). A release
+gripper action: hand position, cup position and pixel, holding, the gripper's own sense that its closed fingers stopped
+on something (``fingers_blocked``: they stay ``blocked_opening_m`` apart; a real gripper's object detection) and the
+camera's RGB-D view when asked for. A release
 is sampled after the retreat and the settle, so a cup that tips once the fingers leave it shows in the sample
 (docs/decisions.md#sim.settle_s). The last waypoint is sampled after the hand has held still there for ``settle_s``
 (a release's settle already did), so its sample is where the cup comes to rest, not where it still swings in the
@@ -83,6 +85,7 @@ def execute_plan(
         ee = np.zeros((n, 3))
         obj = np.zeros((n, 3))
         holding = np.zeros(n, dtype=bool)
+        blocked = np.zeros(n, dtype=bool)
         views: list[tuple[np.ndarray, np.ndarray]] = []
         guard_stops: list[int] = []
         lost = False
@@ -148,6 +151,7 @@ def execute_plan(
             ee[i] = arm.ee_position()
             obj[i] = state.position_m
             holding[i] = stage.holding(state)
+            blocked[i] = arm.closed and arm.finger_opening_m() >= cfg.blocked_opening_m
             lost = lost or stage.lost(state.position_m)
             if view_rows is not None and i in view_rows:
                 views.append(stage.render())
@@ -166,6 +170,7 @@ def execute_plan(
         object_final_m=final.position_m,
         object_upright=final.tilt_deg <= UPRIGHT_DEG,
         object_lost=lost,
+        fingers_blocked=blocked,
         object_pixels=cam.project(obj),
         sim_steps=sim_steps,
         duration_s=sim_steps * TIME_STEP_S,

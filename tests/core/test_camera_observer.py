@@ -80,6 +80,24 @@ def test_a_held_cup_follows_the_hand_and_a_missed_one_does_not():
     assert not seen.rollout.holding[2:].any()
 
 
+def test_a_cup_that_follows_the_hand_is_not_held_where_the_gripper_closed_fully():
+    # the camera sees the cup rise and follow the hand at every closed row; the robot reports that its fingers closed
+    # fully from the carry row on (the cup slipped out and the hand pushes it along): those rows hold nothing
+    w = world()
+    plan = grasp_plan(np.array([0.5, 0.0, TABLE_Z]))
+    real = w.execute(plan, waypoint_frames=True)
+    slipped = replace(real, fingers_blocked=np.array([False, True, True, False, False]))
+    seen = CameraObserver(Red(), w.camera, "cup").observe(slipped, plan.gripper)
+    np.testing.assert_array_equal(seen.rollout.holding, [False, True, True, False, False])
+    # without the gripper's sense (or from a robot that does not report it) the camera's reading stands
+    blind = CameraObserver(Red(), w.camera, "cup", CameraObserverConfig(gripper_sense=False)).observe(
+        slipped, plan.gripper
+    )
+    np.testing.assert_array_equal(blind.rollout.holding, real.holding)
+    unreported = CameraObserver(Red(), w.camera, "cup").observe(real, plan.gripper)
+    np.testing.assert_array_equal(unreported.rollout.holding, real.holding)
+
+
 def test_occluded_rows_take_the_nearest_seen_row_and_an_unseen_object_is_lost():
     w = world()
     plan = grasp_plan(np.array([0.5, 0.0, TABLE_Z]))
@@ -137,6 +155,7 @@ def test_state_observation_is_the_default_and_records_no_physics_comparison():
 def test_config_defaults_are_documented_values():
     cfg = CameraObserverConfig()
     assert (cfg.reach_m, cfg.follow_tol_m, cfg.object_depth_rule) == (0.08, 0.03, "centre_behind_surface")
+    assert cfg.gripper_sense
 
 
 def test_only_rows_that_may_touch_the_object_are_viewed_the_rest_reuse_the_start():

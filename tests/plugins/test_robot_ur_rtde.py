@@ -245,6 +245,7 @@ def test_a_plan_runs_as_blended_movel_pieces_cut_where_the_gripper_acts(rig):
     # a passed row's pose is sampled within one poll (5 ms of a 50 ms move here) of passing it, as on the arm
     np.testing.assert_allclose(result.ee_positions_m, PICK.positions_m, atol=0.02)
     assert result.holding.tolist() == [False, True, True, False]  # the gripper's own object detection
+    assert result.fingers_blocked.tolist() == result.holding.tolist()
     assert result.info["object_measured"] is False
 
 

@@ -5,6 +5,7 @@ bit for bit, and every kind of bad message or command refused with the field nam
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import msgpack
@@ -16,7 +17,7 @@ from viewil_robot.errors import LimitError, WireError
 from viewil_robot.fuzz import FAMILIES, hostile_requests
 from viewil_robot.limits import Limits, Zone, check_plan, segment_enters_box
 
-from view_core.errors import ConfigError
+from view_core.errors import ConfigError, ShapeError
 from view_core.model import Camera, Plan, RolloutResult, Scene, SceneObject
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "robot"
@@ -140,6 +141,7 @@ def test_a_rollout_with_frames_nan_pixels_and_info_travels_bit_for_bit():
         frames=rng.integers(0, 256, size=(3, 24, 32, 3), dtype=np.uint8),
         waypoint_rgb=rng.integers(0, 256, size=(4, 24, 32, 3), dtype=np.uint8),
         waypoint_depth_m=np.where(rng.random((4, 24, 32)) < 0.1, np.nan, rng.random((4, 24, 32))).astype(np.float32),
+        fingers_blocked=np.array([False, True, False, False]),
         info={"clipped": [False, True], "guard_stops": [np.int64(1)], "final_tilt_deg": np.float64(2.5), "ok": True},
     )
     data = wire.pack("execute", result=wire.rollout_to_wire(result), wall_s=0.01)
@@ -155,11 +157,20 @@ def test_a_rollout_with_frames_nan_pixels_and_info_travels_bit_for_bit():
         "frames",
         "waypoint_rgb",
         "waypoint_depth_m",  # NaN where there is no reading: compared as bytes
+        "fingers_blocked",
     ):
         assert getattr(back, name).tobytes() == np.asarray(getattr(result, name)).tobytes(), name
     assert np.array_equal(back.object_pixels, px, equal_nan=True)
     assert back.object_upright is True and back.sim_steps == 1234 and back.duration_s == 5.1
     assert back.info == {"clipped": [False, True], "guard_stops": [1], "final_tilt_deg": 2.5, "ok": True}
+    # a robot that does not report its gripper's sense sends none, and none arrives
+    unsensed = wire.rollout_to_wire(replace(result, fingers_blocked=None))
+    bare = wire.decode_reply(wire.pack("execute", result=unsensed, wall_s=0.01), "execute")
+    assert isinstance(bare, wire.ExecuteReply) and bare.result.to_rollout().fingers_blocked is None
+    # one of the wrong length is refused, naming it
+    bad = {**wire.rollout_to_wire(result), "fingers_blocked": wire.array_to_wire(np.array([True, False]))}
+    with pytest.raises(ShapeError, match="fingers_blocked"):
+        wire.decode_reply(wire.pack("execute", result=bad, wall_s=0.01), "execute").result.to_rollout()
 
 
 def test_a_camera_travels_exactly():

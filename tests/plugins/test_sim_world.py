@@ -183,6 +183,7 @@ def test_segment_duration_follows_the_speed_limit_with_a_cap():
 def test_a_pick_plan_lifts_and_holds_the_cup(world):
     res = run(world, pick_plan())
     assert res.holding.tolist() == [False, True, True]
+    assert res.fingers_blocked.tolist() == [False, True, True]  # the gripper's own sense: the fingers met the cup
     assert res.object_positions_m[2, 2] - res.object_start_m[2] > 0.12
     assert res.object_upright and not res.object_lost and res.info["final_holding"]
     assert res.info["guard_stops"] == []
@@ -215,6 +216,7 @@ def test_the_table_top_is_smooth_and_the_cup_a_5_cm_espresso_cup(world):
 def test_a_grasp_far_from_the_cup_does_not_hold_it_or_move_it(world):
     res = run(world, pick_plan((0.5, 0.2)))
     assert not res.holding.any() and not res.info["final_holding"]
+    assert not res.fingers_blocked.any()  # closed on air: the fingers closed fully
     assert np.allclose(res.object_final_m, res.object_start_m, atol=1e-3)
     assert res.object_upright and not res.object_lost
 
