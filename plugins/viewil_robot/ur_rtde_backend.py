@@ -32,8 +32,7 @@ the backend refuses ``render`` and ``waypoint_frames``.
 What the backend does not measure: the object. ``holding`` and ``fingers_blocked`` are the gripper's own object
 detection (Robotiq ``OBJ`` 1 or 2), while the object fields of the result carry the TCP track
 (``info["object_measured"] = False``), placeholders that a camera observer (``--observer camera``, on the views
-above) replaces. ``reset`` only homes the
-arm (a person sets the scene: the host's ``reset.mode = "person"``).
+above) replaces. ``reset`` only homes the arm (a person sets the scene: the host's ``reset.mode = "person"``).
 
 ``RobotiqGripper`` speaks the URCap's ASCII protocol on port 63352: ``SET VAR VALUE [VAR VALUE ...]`` answered
 ``ack``, ``GET VAR`` answered ``VAR value``; variables ACT (activate), GTO (go to), POS (requested / actual

@@ -19,11 +19,11 @@ a cup dragged while pressed into the table tips (docs/decisions.md#sim.rise_to_c
 Straight moves run at ``speed_mps`` (at most ``max_segment_s`` each). Each waypoint is sampled on arrival, after its
 gripper action: hand position, cup position and pixel, holding, the gripper's own sense that its closed fingers stopped
 on something (``fingers_blocked``: they stay ``blocked_opening_m`` apart; a real gripper's object detection) and the
-camera's RGB-D view when asked for. A release
-is sampled after the retreat and the settle, so a cup that tips once the fingers leave it shows in the sample
-(docs/decisions.md#sim.settle_s). The last waypoint is sampled after the hand has held still there for ``settle_s``
-(a release's settle already did), so its sample is where the cup comes to rest, not where it still swings in the
-hand (docs/decisions.md#sim.settle_last_row); the final cup state is read then.
+camera's RGB-D view when asked for. A release is sampled after the retreat and the settle, so a cup that tips once
+the fingers leave it shows in the sample (docs/decisions.md#sim.settle_s). The last waypoint is sampled after the
+hand has held still there for ``settle_s`` (a release's settle already did), so its sample is where the cup comes
+to rest, not where it still swings in the hand (docs/decisions.md#sim.settle_last_row); the final cup state is read
+then.
 """
 
 from __future__ import annotations

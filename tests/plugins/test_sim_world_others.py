@@ -127,3 +127,70 @@ def test_a_scene_without_others_after_one_with_them_is_the_fresh_worlds(world):
         "waypoint_depth_m",
     ):
         assert np.array_equal(getattr(expected, name), getattr(got, name)), name
+
+
+#: a recorded move's scene with five distractors, and a push's without any (`campaigns/video.toml`'s recordings):
+#: a grasp in the second used to change the physics of the first's next rollout (pybullet's overlapping pairs,
+#: docs/decisions.md#sim.sorted_pairs)
+RECORDED = Scene(
+    object_position_m=[0.58065576, 0.10896735, 0.05],
+    others=(
+        SceneObject(
+            name="orange_box_0",
+            shape="box",
+            size_m=(0.0534, 0.0537, 0.0438),
+            rgba=ORANGE,
+            position_m=[0.54336, -0.1506, 0.0219],
+            yaw_rad=2.6979925704567087,
+        ),
+        SceneObject(
+            name="yellow_box_1",
+            shape="box",
+            size_m=(0.0452, 0.0505, 0.0463),
+            rgba=(0.92, 0.8, 0.1, 1.0),
+            position_m=[0.67236, -0.26259, 0.02315],
+            yaw_rad=-1.31926987906023,
+        ),
+        SceneObject(
+            name="purple_sphere_2",
+            shape="sphere",
+            size_m=(0.0245,),
+            rgba=(0.55, 0.12, 0.75, 1.0),
+            position_m=[0.63102, 0.20791, 0.0245],
+        ),
+        SceneObject(
+            name="purple_box_3",
+            shape="box",
+            size_m=(0.0597, 0.0549, 0.0377),
+            rgba=(0.55, 0.12, 0.75, 1.0),
+            position_m=[0.30936, 0.116, 0.01885],
+            yaw_rad=-1.727846602599637,
+        ),
+        SceneObject(
+            name="blue_sphere_4",
+            shape="sphere",
+            size_m=(0.0297,),
+            rgba=(0.1, 0.25, 0.85, 1.0),
+            position_m=[0.67889, 0.28378, 0.0297],
+        ),
+    ),
+)
+RECORDED_BARE = Scene(object_position_m=[0.57400133, 0.12690133, 0.05])
+
+
+def _grasp_and_carry(cup, rows=3):
+    cup = np.asarray(cup)
+    positions = [cup + [0, 0, 0.3], cup + [0, 0, 0.03], cup + [0.1, 0.05, 0.15]][:rows]
+    return Plan(positions_m=positions, gripper=[0, 1, 1][:rows], index=list(range(rows)))
+
+
+def test_a_grasp_in_a_scene_without_others_leaves_the_next_cluttered_rollout_as_it_was():
+    with PandaWorld() as w:
+        w.reset(scene=RECORDED)
+        first = w.execute(_grasp_and_carry(RECORDED.object_position_m))
+        w.reset(scene=RECORDED_BARE)
+        w.execute(_grasp_and_carry(RECORDED_BARE.object_position_m, rows=2))
+        w.reset(scene=RECORDED)
+        again = w.execute(_grasp_and_carry(RECORDED.object_position_m))
+    for name in ("ee_positions_m", "object_positions_m", "holding", "object_final_m"):
+        assert np.array_equal(getattr(first, name), getattr(again, name)), name
