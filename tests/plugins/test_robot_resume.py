@@ -133,7 +133,16 @@ def test_an_interrupted_run_resumes_where_it_stopped_with_the_same_result(host, 
     assert _comparable(again) == _comparable(whole) and h._executions - before == whole.rollouts - 3
 
 
-def test_ctrl_c_during_an_execute_stops_the_arm_first():
+@pytest.fixture
+def default_ctrl_c():
+    """Python's own SIGINT handler, as a command-line process has it: a test run started in the background by a
+    shell without job control (``cmd &``) inherits SIGINT ignored, and the test's Ctrl-C would never arrive."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_ctrl_c_during_an_execute_stops_the_arm_first(default_ctrl_c):
     h, port = make_host(pace=True)
     with h, ZenohRobot(connect=(f"tcp/127.0.0.1:{port}",)) as robot:
         robot.reset(seed=0)
