@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 import numpy as np
 from bayes_opt import BayesianOptimization, acquisition
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from sklearn.gaussian_process.kernels import Matern
 
 from view_core.checks import Seed, int_seed
@@ -86,6 +86,9 @@ class BOParams(Params):
     nu: float = Field(2.5, allow_inf_nan=True, description="Matern smoothness: 0.5, 1.5, 2.5 or inf")
     n_initial: int = Field(2, ge=0, description="uniform points after x0 before the GP leads (>= 1 without x0)")
     length_scale: float = Field(0.3, gt=0, description="starting Matern length scale, unit-cube units")
+    length_scale_min: float = Field(
+        0.01, gt=0, le=10.0, description="shortest length scale the GP's fit may reach, unit-cube units"
+    )
     n_warmup: int = Field(2000, ge=1, description="random candidates scored per acquisition optimisation")
     n_lbfgs: int = Field(0, ge=0, description="L-BFGS-B polishing runs per acquisition optimisation")
     gp_restarts: int = Field(0, ge=0, description="extra restarts of the GP's marginal-likelihood fit")
@@ -100,6 +103,14 @@ class BOParams(Params):
         if nu not in (0.5, 1.5, 2.5) and not (math.isinf(nu) and nu > 0):
             raise ValueError("expected 0.5, 1.5, 2.5 or inf")
         return nu
+
+    @model_validator(mode="after")
+    def _start_within_bounds(self) -> BOParams:
+        if self.length_scale < self.length_scale_min:
+            raise ValueError(
+                f"length_scale ({self.length_scale}) must be >= length_scale_min ({self.length_scale_min})"
+            )
+        return self
 
 
 class BayesianOptimizer(Optimizer):
@@ -143,7 +154,7 @@ class BayesianOptimizer(Optimizer):
                 random_state=np.random.RandomState(int_seed(bo_seq)),
                 verbose=0,
             )
-            kernel = Matern(nu=p.nu, length_scale=p.length_scale, length_scale_bounds=(1e-2, 1e1))
+            kernel = Matern(nu=p.nu, length_scale=p.length_scale, length_scale_bounds=(p.length_scale_min, 1e1))
             self._bo.set_gp_params(kernel=kernel, n_restarts_optimizer=p.gp_restarts, alpha=p.noise)
 
     def _to_unit(self, x: np.ndarray) -> np.ndarray:

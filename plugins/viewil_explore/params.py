@@ -37,7 +37,7 @@ ALPHA = 0.1
 MAX_PROBE_STEP_M = 0.1
 
 #: parameters used when ``task_optimizer_params`` is None, per optimizer plugin (others get the plugin's defaults)
-TASK_OPTIMIZER_DEFAULTS: dict[str, dict[str, Any]] = {"bo": {"kappa": 1.0}}
+TASK_OPTIMIZER_DEFAULTS: dict[str, dict[str, Any]] = {"bo": {"kappa": 1.0, "length_scale_min": 0.1}}
 
 
 class SplitParams(Params):

@@ -41,7 +41,7 @@ class SimConfig(Params):
     settle_s: float = Field(0.25, ge=0, description="hold still after a release's retreat and after the last waypoint")
     carry_clearance_m: float = Field(0.005, ge=0, description="a held cup is carried at least this far above the table")
     place_before_release: bool = Field(
-        False, description="a release first lowers the held cup straight down to the carry floor, then opens"
+        True, description="a release first lowers the held cup straight down to the carry floor, then opens"
     )
     hold_force_n: float = Field(1.0, gt=0, description="least normal force on each finger for a pinch to hold")
     blocked_opening_m: float = Field(

@@ -135,6 +135,7 @@ def test_bo_registers_a_repeated_point_once():
         ({"n_initial": 0}, "n_initial"),
         ({"n_warmup": 0}, "n_warmup"),
         ({"length_scale": 0.0}, "length_scale"),
+        ({"length_scale_min": 0.5}, "length_scale_min"),
     ],
 )
 def test_bo_bad_parameters_name_the_field(params, match):
@@ -183,3 +184,36 @@ def test_bo_noise_lets_the_gp_average_noisy_values_instead_of_interpolating_them
     assert np.max(np.abs(smooth)) < 0.5  # with noise the posterior mean stays near the flat truth
     with pytest.raises(ConfigError, match="noise"):
         BayesianOptimizer(box, seed=0, noise=0.0)
+
+
+ROOM = Box(lower=np.array([0.2, -0.3, 0.0]), upper=np.array([0.8, 0.3, 0.4]))
+GOAL = np.array([0.62, 0.13, 0.05])
+
+
+def rough_cone(x):
+    """Minus the horizontal distance to ``GOAL`` with up to 3 cm of roughness that changes every centimetre: a
+    task row's reward where the cup lands a little differently for nearby waypoints (flat in height)."""
+    cell = np.floor(np.asarray(x) / 0.01).astype(np.int64) + 1000
+    rough = np.random.default_rng(int(cell[0] * 1_000_000 + cell[1] * 1000 + cell[2])).uniform()
+    return -float(np.linalg.norm(x[:2] - GOAL[:2])) - 0.03 * rough
+
+
+def asks_to_reach(seed, **params):
+    opt = BayesianOptimizer(ROOM, seed=seed, x0=np.array([0.45, -0.1, 0.3]), kappa=1.0, **params)
+    for n in range(1, 61):
+        x = opt.ask()
+        opt.tell(x, rough_cone(x))
+        if np.linalg.norm(x[:2] - GOAL[:2]) < 0.025:
+            return n
+    return 61
+
+
+def test_a_length_scale_floor_keeps_the_gp_from_creeping_on_a_rough_reward():
+    # without a floor the GP's fit shrinks its length scale to the roughness and UCB creeps around the incumbent
+    # (docs/decisions.md#bo.length_scale_min)
+    floored = [asks_to_reach(seed, length_scale_min=0.1) for seed in range(8)]
+    free = [asks_to_reach(seed) for seed in range(8)]
+    assert max(floored) <= 15
+    assert sum(floored) < sum(free)
+    opt = BayesianOptimizer(ROOM, seed=0, length_scale_min=0.1)
+    assert opt._bo is not None and opt._bo._gp.kernel.length_scale_bounds == (0.1, 10.0)

@@ -146,3 +146,11 @@ def test_departed_refuses_an_unknown_field():
     assert made.__name__ == "Tight" and made().freeze_m == 0.01 and made().delta_m == SplitParams().delta_m
     with pytest.raises(ValidationError, match="freeze_m"):
         made(freeze_m=0.0)  # gt=0 kept
+
+
+def test_task_rows_get_a_bo_with_kappa_1_and_a_length_scale_floor_unless_told_otherwise():
+    # where the paper is silent (docs/decisions.md#split.task_optimizer_params, #bo.length_scale_min)
+    assert SplitParams().task_optimizer_settings() == {"kappa": 1.0, "length_scale_min": 0.1}
+    assert ViewilParams().task_optimizer_settings() == ViewParams().task_optimizer_settings()
+    assert SplitParams(task_optimizer_params={"kappa": 2.0}).task_optimizer_settings() == {"kappa": 2.0}
+    assert SplitParams(task_optimizer="random").task_optimizer_settings() == {}

@@ -246,16 +246,17 @@ def test_a_release_opens_and_retreats_so_the_cup_stays_placed(world):
 
 
 def test_a_release_high_above_the_table_drops_the_cup_unless_it_is_placed_first(world):
-    # the release row 15 cm up: opened there, the cup falls; with place_before_release the hand first goes straight
-    # down to the carry floor (the cup 0.5 cm over the table) and sets it down where the row is
+    # the release row 15 cm up: with place_before_release (the default) the hand first goes straight down to the
+    # carry floor (the cup 0.5 cm over the table) and sets it down where the row is; opened there, the cup falls
     plan = Plan(
         positions_m=[[0.42, 0.0, 0.32], [0.5, 0.0, GRASP_Z], [0.5, 0.1, 0.2], [0.5, 0.2, GRASP_Z + 0.15]],
         gripper=[0, 1, 1, 0],
         index=[0, 1, 2, 3],
     )
-    dropped = run(world, plan)
-    with PandaWorld(place_before_release=True) as w:
-        placed = run(w, plan)
+    assert SimConfig().place_before_release
+    placed = run(world, plan)
+    with PandaWorld(place_before_release=False) as w:
+        dropped = run(w, plan)
     cfg = SimConfig()
     assert placed.holding.tolist() == [False, True, True, False]
     assert placed.object_upright and np.allclose(placed.object_final_m[:2], [0.5, 0.2], atol=0.02)
@@ -270,7 +271,7 @@ def test_a_release_high_above_the_table_drops_the_cup_unless_it_is_placed_first(
 
 def test_a_plan_that_starts_with_the_cup_held_and_releases_it_opens_in_place():
     # no grasp in this plan, so no carry floor to set the cup down at: the release opens where its row is
-    with PandaWorld(place_before_release=True) as w:
+    with PandaWorld() as w:
         held = run(w, pick_plan())
         assert held.holding[-1]
         res = w.execute(Plan(positions_m=[[0.5, 0.1, 0.2]], gripper=[0], index=[0]))
