@@ -1,6 +1,7 @@
 """A campaign across a real two-node Ray cluster on loopback: ``ray start --head``, then a second node joining with
 ``ray start --address`` mid-campaign (separate processes, as on two machines). The actor pool grows onto the new node;
-its raylet is then SIGKILLed: every trial is still stored exactly once, with the results of a serial run.
+then every process of that node (its raylet and its workers) is SIGKILLed, as when the machine is lost: every trial
+is still stored exactly once, with the results of a serial run.
 
 Never ``ray stop`` here: it stops every Ray on the machine, other tests' included. Each node runs under its own
 ``--temp-dir`` inside this test's folder, and the teardown kills exactly the processes of those temp dirs.
@@ -105,6 +106,16 @@ class LoopbackCluster:
         (pid,) = processes_of(self.temp / name, needle=f"--node_manager_port={port} ")
         return pid
 
+    def kill_node(self, name: str) -> list[int]:
+        """SIGKILL every process of node ``name`` at once (a machine lost: its raylet and its workers); their pids."""
+        pids = processes_of(self.temp / name)
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        return pids
+
     def kill_all(self) -> None:
         for _ in range(3):
             pids = processes_of(self.temp)
@@ -149,7 +160,7 @@ def computed(db: Path) -> tuple[list[tuple], list[tuple]]:
     return sorted(trials), sorted(rollouts)
 
 
-def test_the_pool_grows_onto_a_joining_node_whose_raylet_is_then_killed(cluster, tmp_path):
+def test_the_pool_grows_onto_a_joining_node_that_is_then_killed(cluster, tmp_path):
     import ray
 
     # two workers on a cluster of one CPU (the head): one actor, the autoscaler (none here) asked for more, and a
@@ -168,15 +179,17 @@ def test_the_pool_grows_onto_a_joining_node_whose_raylet_is_then_killed(cluster,
         record = state.last_record
         node = events.get("node")
         if record is not None and node is not None and record.node == node and "killed" not in events:
-            # a trial came back from the new node, whose actor is now running the next one: kill the node
+            # a trial came back from the new node, whose actor is now running the next one: kill the node. Its
+            # raylet alone would not do: the worker's result goes straight to the driver, so on a loaded machine
+            # the trial in flight could still finish before the worker noticed its raylet gone
             events["killed"] = state.done
-            os.kill(events["raylet"], signal.SIGKILL)
+            events["pids"] = cluster.kill_node("node")
 
     db = tmp_path / "cluster.db"
     t0 = time.monotonic()
     summary = run_campaign(parse_spec(SPEC), backend=backend, db_path=db, observer=observe)
     assert "killed" in events, f"no trial ran on the joining node ({events})"
-    assert not alive(events["raylet"])
+    assert events["raylet"] in events["pids"] and not alive(events["raylet"])
     assert (summary.done, summary.failed) == (18, 0)
     assert backend.grown == 1 and summary.workers == 2  # the pool grew with the cluster
     assert backend.notes == [
