@@ -66,6 +66,9 @@ class SplitParams(Params):
     )
     correct_start: bool = Field(False, description="task rows start where the held object lands on the demonstration")
     object_first: bool = Field(False, description="the grasp search tries the object's grasp estimate first")
+    replay_grasp: Literal["prior", "object"] = Field(
+        "prior", description="rollout 1's grasp row: the prior's, or with object_first the object's grasp estimate"
+    )
     direct_approach: bool = Field(False, description="approach rows before the grasp are held at the start")
 
     def task_optimizer_settings(self) -> dict[str, Any]:
@@ -149,8 +152,9 @@ class UnifiedBOParams(Params):
 #: (campaigns/departures.toml). ``alpha`` goes with ``variation_scale``: it is a fraction of |R_0| there.
 VIEWIL_DEPARTURES: dict[str, Any] = {
     "object_first": True,
-    "probe_steps_m": (0.015, 0.03),
-    "probe_side_steps_m": (0.025,),
+    "replay_grasp": "object",
+    "probe_steps_m": (0.015, 0.03, 0.045),
+    "probe_side_steps_m": (0.025, 0.05),
     "correct_start": True,
     "direct_approach": True,
     "local_objective": "variation",

@@ -1,11 +1,12 @@
 """The grasp/task split shared by VIEW and its "ours-bo" ablation (paper section 4.3).
 
-Rollout 1 replays the whole prior: it is the first try of the grasp (the prior's grasp point, reward R_0 at row
-g+1). Until the robot holds the object at row g+1, plans are the grasp rows 0..g+1 with row g replaced by the grasp
-search's candidate. Once it holds, row g is fixed at that grasp (omega*_grasp) and the task rows g+1..n-1 are searched
-by one optimizer each (``TaskSearch``) in full plans. Losing the object once in the task phase is only a low
-reward; a grasp that loses it ``regrasp_after`` rollouts in a row (a rim pinch that held for one motion but not for
-the task's) was not a grasp after all, and the grasp search resumes where it stopped.
+Rollout 1 replays the whole prior: it is the first try of the grasp (the prior's grasp point, or with
+``replay_grasp = "object"`` the object's grasp estimate; reward R_0 at row g+1). Until the robot holds the object
+at row g+1, plans are the grasp rows 0..g+1 with row g replaced by the grasp search's candidate. Once it holds, row
+g is fixed at that grasp (omega*_grasp) and the task rows g+1..n-1 are searched by one optimizer each
+(``TaskSearch``) in full plans. Losing the object once in the task phase is only a low reward; a grasp that loses it
+``regrasp_after`` rollouts in a row (a rim pinch that held for one motion but not for the task's) was not a grasp
+after all, and the grasp search resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -86,6 +87,14 @@ class SplitExplorer(Explorer):
         """The grasp search, started from the prior's grasp point whose reward was ``r0``."""
 
     @property
+    def replay_grasp_m(self) -> np.ndarray:
+        """(3,) rollout 1's grasp point, whose reward is R_0: the prior's, or the object probe (``replay_grasp``)."""
+        probe = self.first_probe
+        if self.params.replay_grasp == "object" and probe is not None:
+            return probe
+        return self._prior[self._g].copy()
+
+    @property
     def first_probe(self) -> np.ndarray | None:
         """(3,) the grasp search's first candidate with ``object_first`` (omega^o_grasp inside B), else None."""
         return self.box.clip(self.problem.subtask.object_grasp_m) if self.params.object_first else None
@@ -120,7 +129,9 @@ class SplitExplorer(Explorer):
     def _ask(self) -> Plan:
         n = self._prior.shape[0]
         if self._state == "prior":
-            return rows_plan(self.problem, self._prior, np.arange(n))
+            pos = self._prior.copy()
+            pos[self._g] = self.replay_grasp_m
+            return rows_plan(self.problem, pos, np.arange(n))
         if self._state == "grasp":
             rows = np.arange(self._g + 2)
             pos = self._prior[rows].copy()

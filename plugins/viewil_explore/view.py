@@ -69,11 +69,14 @@ class ViewExplorer(_DoneOnReward):
 
     @property
     def probes(self) -> np.ndarray:
-        """(P, 3) metres, what the grasp search asks before anything else, in order: the object probe; the probe moved
-        each of ``probe_steps_m`` either way along the gripper's closing axis; then that line of points moved each of
-        ``probe_side_steps_m`` either way across the axis, horizontally. Each is clipped into B; a point that B's
-        edge makes equal to an earlier one, or to the prior's grasp point (rollout 1 tried it), is left out. (0, 3)
-        without ``object_first`` (docs/decisions.md#split.probe_steps_m).
+        """(P, 3) metres, what the grasp search asks before anything else, in order: the object probe moved by each
+        of ``probe_steps_m`` (or none) either way along the gripper's closing axis and by each of
+        ``probe_side_steps_m`` (or none) either way across it, horizontally, in rings outward: ring k holds the
+        points whose larger step index on the two axes is k (the object probe is ring 0; the first steps, alone and
+        together, ring 1), each ring across-major (no side step, then each side step either way). Each is clipped
+        into B; a point that B's edge makes equal to an earlier one, or to rollout 1's grasp point
+        (``replay_grasp_m``, tried), is left out. (0, 3) without ``object_first``
+        (docs/decisions.md#split.probe_steps_m).
         """
         first = self.first_probe
         if first is None:
@@ -84,16 +87,19 @@ class ViewExplorer(_DoneOnReward):
         side = np.cross([0.0, 0.0, 1.0], closing)
         side = side / np.linalg.norm(side)
 
-        def both_ways(steps: tuple[float, ...]) -> list[float]:
-            return [0.0] + [sign * step for step in steps for sign in (1.0, -1.0)]
+        def both_ways(steps: tuple[float, ...]) -> list[tuple[int, float]]:
+            """(ring, offset): 0 for no step, k for the k-th step either way."""
+            return [(0, 0.0)] + [(k, sign * step) for k, step in enumerate(steps, 1) for sign in (1.0, -1.0)]
 
-        tried = [self._prior[self._g]]
+        grid = [
+            (max(ka, kc), a, c) for ka, a in both_ways(p.probe_side_steps_m) for kc, c in both_ways(p.probe_steps_m)
+        ]
+        tried = [self.replay_grasp_m]
         points: list[np.ndarray] = []
-        for a in both_ways(p.probe_side_steps_m):
-            for c in both_ways(p.probe_steps_m):
-                x = self.box.clip(first + a * side + c * closing)
-                if not any(np.allclose(x, y, rtol=0.0, atol=1e-9) for y in tried + points):
-                    points.append(x)
+        for _ring, a, c in sorted(grid, key=lambda t: t[0]):  # stable: within a ring, across-major as built
+            x = self.box.clip(first + a * side + c * closing)
+            if not any(np.allclose(x, y, rtol=0.0, atol=1e-9) for y in tried + points):
+                points.append(x)
         return np.array(points).reshape(-1, 3)
 
     def _local_optimizer(self, bounds: Box, x0: np.ndarray) -> Optimizer:
@@ -104,7 +110,7 @@ class ViewExplorer(_DoneOnReward):
         return CVTGraspSearch(
             box=self.box,
             centroids=lambda: self.centroids,
-            origin_m=self._prior[self._g],
+            origin_m=self.replay_grasp_m,
             origin_reward=r0,
             reward_scale=None if p.variation_scale == "max" else (abs(r0) if r0 != 0 else 1.0),
             sampler=self.sampler,
@@ -130,7 +136,7 @@ class SplitBOExplorer(_DoneOnReward):
     params: SplitBOParams
 
     def _grasp_search(self, r0: float) -> BoxGraspSearch:
-        origin = self._prior[self._g]
+        origin = self.replay_grasp_m
         probe = self.first_probe
         x0 = origin if probe is None else probe
         p = self.params

@@ -51,9 +51,9 @@ def test_viewil_defaults_probe_the_object_first_and_solve_in_a_few_rollouts(task
     outs = [trial(task, s, "viewil") for s in SEEDS]
     done = [o["asks"] for o in outs if o["done"]]
     assert len(done) >= 9, done
-    # rollout 1 replays the prior, rollout 2 is the object's grasp estimate (1 cm off on this fake world)
-    # measured: pick grasps at 2 in 5/10 (median 3.5 rollouts in all), move in 6/10 (median 3)
-    assert sum(o["grasp_at"] == 2 for o in outs) >= 4, [o["grasp_at"] for o in outs]
-    assert np.median(done) <= 6, done
+    # rollout 1 replays the prior with its grasp row at the object's grasp estimate (1 cm off on this fake world)
+    # measured: pick grasps at 1 in 5/10 (median 2.5 rollouts in all), move in 6/10 (median 2)
+    assert sum(o["grasp_at"] == 1 for o in outs) >= 4, [o["grasp_at"] for o in outs]
+    assert np.median(done) <= 4, done
     search_only = [trial(task, s, "viewil", object_first=False) for s in SEEDS[:4]]  # measured medians: 33.5, 21.5
     assert np.median(done) < np.median([o["asks"] for o in search_only])

@@ -22,6 +22,7 @@ from view_core.registry import Registry
 #: the paper's values (section 4.3, Algorithms 3-4), written out here on purpose: the test is that the code says so
 PAPER = {
     "object_first": False,
+    "replay_grasp": "prior",
     "probe_steps_m": (),
     "probe_side_steps_m": (),
     "correct_start": False,
@@ -71,13 +72,29 @@ def test_viewil_defaults_are_views_with_the_departures_field_by_field():
 
 def test_probes_lie_either_side_of_the_object_probe_along_the_closing_axis_then_across_it():
     reg = Registry()
-    il = reg.create("explorers", "viewil", problem(), registry=reg, seed=0)
+    small = {"probe_steps_m": (0.015, 0.03), "probe_side_steps_m": (0.025,), "replay_grasp": "prior"}
+    il = reg.create("explorers", "viewil", problem(), registry=reg, seed=0, **small)
     first = il.first_probe
-    line = [0.0, 0.015, -0.015, 0.03, -0.03]  # viewil's probe_steps_m, each on both sides, along y (closing)
-    across = [0.0, -0.025, 0.025]  # probe_side_steps_m along z x y = -x, then the other way
-    want = [[a, c, 0.0] for a in across for c in line]
+    # along y (closing) and across it (z x y = -x), in rings outward: ring 1 is the first steps, alone and together,
+    # across-major; ring 2 adds the second closing step, with and without the side step
+    want = [
+        [0.0, 0.0, 0.0],
+        [0.0, 0.015, 0.0], [0.0, -0.015, 0.0],
+        [-0.025, 0.0, 0.0], [-0.025, 0.015, 0.0], [-0.025, -0.015, 0.0],
+        [0.025, 0.0, 0.0], [0.025, 0.015, 0.0], [0.025, -0.015, 0.0],
+        [0.0, 0.03, 0.0], [0.0, -0.03, 0.0],
+        [-0.025, 0.03, 0.0], [-0.025, -0.03, 0.0],
+        [0.025, 0.03, 0.0], [0.025, -0.03, 0.0],
+    ]  # fmt: skip
     assert il.probes.shape == (15, 3) and np.array_equal(il.probes[0], first)
     assert np.allclose(il.probes - first, want)
+    # viewil's own grid: 3 closing steps x 2 side steps = 35 points; rollout 1 grasped at the object probe
+    # (replay_grasp = "object"), so the 34 around it follow, ring by ring
+    ours = reg.create("explorers", "viewil", problem(), registry=reg, seed=0)
+    d = ours.probes - first
+    assert ours.probes.shape == (34, 3) and np.allclose(d[:, 2], 0.0)
+    rings = np.maximum(np.round(np.abs(d[:, 0]) / 0.025), np.round(np.abs(d[:, 1]) / 0.015))
+    assert np.all(np.diff(rings) >= 0) and rings.tolist().count(3) == 10  # +-4.5 cm with each of 5 side offsets
     tilted = reg.create(
         "explorers",
         "viewil",
@@ -89,7 +106,7 @@ def test_probes_lie_either_side_of_the_object_probe_along_the_closing_axis_then_
         probe_axis=(1.0, 1.0, 0.5),
     )
     along = np.array([1.0, 1.0, 0.5]) / 1.5
-    assert np.allclose(tilted.probes - first, [0.0 * along, 0.02 * along, -0.02 * along])
+    assert np.allclose(tilted.probes - first, [0.02 * along, -0.02 * along])
     assert reg.create("explorers", "view", problem(), registry=reg, seed=0).probes.shape == (0, 3)
     assert reg.create("explorers", "viewil", problem(), registry=reg, seed=0, object_first=False).probes.shape == (0, 3)
     with pytest.raises(ValidationError, match=r"probe_steps_m: every step must be in \(0, 0.1\] m"):

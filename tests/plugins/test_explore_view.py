@@ -459,7 +459,9 @@ def test_view_rolls_out_the_papers_grasp_plans_and_viewil_departs_from_them():
             assert np.allclose(plan.gripper[: g + 1], [0.0, 0.0, 1.0])
             ex.tell(world.feedback(plan))
             checked += 1
-        assert checked >= 2, type(ex).__name__  # the prior replay and at least one grasp-search plan
+        # view: the prior replay and at least one grasp-search plan; viewil's rollout 1 grasps at the object's
+        # estimate (replay_grasp), which holds in this scene
+        assert checked >= (2 if ex is paper else 1), type(ex).__name__
     assert not np.allclose(prior[1], prior[0])  # so the two explorers' approach rows really differ
 
 
@@ -541,14 +543,57 @@ def test_viewil_asks_its_probes_in_order_after_the_object_probe_misses():
         reg = Registry()
         ex = reg.create("explorers", "viewil", problem, registry=reg, seed=seed, **FAST)
         probes = ex.probes
-        assert probes.shape == (15, 3)  # viewil's 1 + 4 along the closing axis, then twice 5 across it
-        ex.tell(world.feedback(ex.ask()))  # the prior's replay
+        # viewil's grid of 7 along the closing axis by 5 across it, less the object probe (rollout 1's grasp)
+        assert probes.shape == (34, 3) and not np.any(np.all(np.isclose(probes, ex.first_probe), axis=1))
+        first = ex.ask()
+        assert np.allclose(first.positions_m[problem.subtask.grasp_index], ex.first_probe)
+        fb = world.feedback(first)
+        ex.tell(fb)  # the prior's replay, grasping at the object probe
         asked = []
         while ex.phase == "grasp" and len(asked) < len(probes):
             plan = ex.ask()
             asked.append(plan.positions_m[problem.subtask.grasp_index])
             fb = world.feedback(plan)
             ex.tell(fb)
-        assert np.allclose(asked, probes[: len(asked)])
-        probed += len(asked) > 1
+        assert np.allclose(np.reshape(asked, (-1, 3)), probes[: len(asked)])
+        probed += len(asked) > 0
     assert probed >= 2  # measured: 4 of these 6 scenes needed a probe past the object probe
+
+
+def test_viewil_replays_the_prior_with_its_grasp_row_at_the_object_probe():
+    # replay_grasp = "object": rollout 1 is the whole prior with its grasp row moved to the object's estimate, so a
+    # probe that holds is also the first look at the task; one that misses is R_0 and the search's origin
+    for seed in range(4):
+        world, problem = setup(task="move", object_noise=0.0, seed=seed)
+        prior = WORKSPACE.clip(problem.subtask.prior.hand.positions_m)
+        g = problem.subtask.grasp_index
+        reg = Registry()
+        ours = reg.create("explorers", "viewil", problem, registry=reg, seed=seed, **FAST)
+        paper_order = reg.create("explorers", "viewil", problem, registry=reg, seed=seed, replay_grasp="prior", **FAST)
+        plan = ours.ask()
+        assert np.array_equal(plan.index, np.arange(len(prior)))  # the whole prior
+        assert np.allclose(plan.positions_m[g], ours.first_probe) and not np.allclose(prior[g], ours.first_probe)
+        others = np.delete(np.arange(len(prior)), g)
+        assert np.array_equal(plan.positions_m[others], paper_order.ask().positions_m[others])
+        fb = world.feedback(plan)
+        assert fb.holding[g + 1]  # an unbiased estimate holds
+        ours.tell(fb)
+        assert ours.phase == "task" and ours.rollouts == 1 and ours.grasp_search is None
+        assert np.allclose(ours.grasp_point, ours.first_probe)
+    # a missed probe: its reward is R_0 and its point the search's origin; the next ask is the next probe
+    world, problem = setup(task="move", object_noise=0.02, seed=1)
+    reg = Registry()
+    ex = reg.create("explorers", "viewil", problem, registry=reg, seed=1, **FAST)
+    fb = world.feedback(ex.ask())
+    missed = replace(fb, holding=np.zeros(len(fb.holding), bool))
+    ex.tell(missed)
+    assert np.allclose(ex.grasp_search.visited, [ex.first_probe])
+    assert ex.grasp_search.visited_rewards.tolist() == [missed.rewards[problem.subtask.grasp_index + 1]]
+    assert np.allclose(ex.ask().positions_m[problem.subtask.grasp_index], ex.probes[0])
+    # without the object probe there is nothing else to replay: the prior's grasp row, as the paper's
+    reg = Registry()
+    off = reg.create("explorers", "viewil", problem, registry=reg, seed=1, object_first=False, **FAST)
+    assert off.params.replay_grasp == "object" and off.first_probe is None
+    assert np.allclose(
+        off.replay_grasp_m, WORKSPACE.clip(problem.subtask.prior.hand.positions_m)[problem.subtask.grasp_index]
+    )
