@@ -9,7 +9,8 @@ order is the core's (``view_core.asktell``).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Literal
 
 import numpy as np
 
@@ -87,10 +88,12 @@ class CVTGraspSearch(GraspSearch):
 
     centroids: (M, 3) metres, or a zero-argument function returning them, called at the first exploration, so a
     search that the first candidate ends never runs k-means (docs/decisions.md#grasp.lazy_centroids). origin_m: (3,)
-    the prior's grasp point, metres, with reward ``origin_reward`` (R_0). first_m: (P, 3), (3,) or None, points asked
-    in order before anything else (the object's grasp estimate and the probes around it:
+    the prior's grasp point, metres, with reward ``origin_reward`` (R_0); None: not rolled out yet, so it is asked
+    after ``first_m`` and its reward becomes R_0 (docs/decisions.md#split.replay_grasp). first_m: (P, 3), (3,) or
+    None, points asked in order before anything else (the object's grasp estimate and the probes around it:
     docs/decisions.md#split.object_first, #split.probe_steps_m), each of which then joins the visited set like an
-    explored centroid.
+    explored centroid; ``known``: (point, reward) pairs already rolled out, which join it at once.
+    ``reward_scale``: a number, None (the paper's sigma) or "r0" (|R_0|, 1 where R_0 is 0).
     """
 
     def __init__(
@@ -99,8 +102,8 @@ class CVTGraspSearch(GraspSearch):
         box: Box,
         centroids: np.ndarray | Callable[[], np.ndarray],
         origin_m: np.ndarray,
-        origin_reward: float,
-        reward_scale: float | None,
+        origin_reward: float | None,
+        reward_scale: float | Literal["r0"] | None,
         sampler: Sampler,
         make_optimizer: OptimizerFactory,
         rng: np.random.Generator,
@@ -109,6 +112,7 @@ class CVTGraspSearch(GraspSearch):
         epsilon_m: float,
         objective: str = "reward",
         first_m: np.ndarray | None = None,
+        known: Sequence[tuple[np.ndarray, float]] = (),
     ) -> None:
         self.box = box
         first = (
@@ -120,8 +124,15 @@ class CVTGraspSearch(GraspSearch):
         self._centroids = centroids
         self._pool: list[np.ndarray] | None = None
         self._points = [np.asarray(origin_m, dtype=np.float64)]
-        self._rewards = [float(origin_reward)]
-        self._scale = None if reward_scale is None else float(reward_scale)
+        self._rewards = [np.nan if origin_reward is None else float(origin_reward)]
+        self._origin_pending = origin_reward is None
+        for x, r in known:
+            self._points.append(np.asarray(x, dtype=np.float64))
+            self._rewards.append(float(r))
+        self._scale_by_r0 = reward_scale == "r0"
+        self._scale: float | None = None if reward_scale is None or self._scale_by_r0 else float(reward_scale)
+        if self._scale_by_r0 and not self._origin_pending:
+            self._resolve_scale()
         self._sampler = sampler
         self._make = make_optimizer
         self._rng = rng
@@ -135,9 +146,15 @@ class CVTGraspSearch(GraspSearch):
         self.objective = objective
 
     # state, read-only views for callers and tests -------------------------------------------------------------
+    def _resolve_scale(self) -> None:
+        r0 = self._rewards[0]
+        self._scale = abs(r0) if r0 != 0 else 1.0
+
     @property
     def visited(self) -> np.ndarray:
-        """(V, 3) visited high-level points, the prior's grasp point first."""
+        """(V, 3) visited high-level points, the prior's grasp point first (its reward NaN until it is asked, when
+        R_0 is not known at the start).
+        """
         return np.array(self._points)
 
     @property
@@ -192,6 +209,9 @@ class CVTGraspSearch(GraspSearch):
         if self._first:
             self.last_mode = "first"
             return self._asked("explore", -1, self._first[0].copy())
+        if self._origin_pending:
+            self.last_mode = "origin"
+            return self._asked("origin", 0, self._points[0].copy())
         explore = self._rng.random() < self.p_explore()
         if explore and self._unvisited:
             row = self._sampler.select(self.unvisited, self.visited)
@@ -223,6 +243,12 @@ class CVTGraspSearch(GraspSearch):
         assert self._step is not None
         mode, index, x = self._step
         r = float(reward)
+        if mode == "origin":
+            self._rewards[0] = r
+            self._origin_pending = False
+            if self._scale_by_r0:
+                self._resolve_scale()
+            return
         if mode == "explore":
             if index < 0:
                 del self._first[0]

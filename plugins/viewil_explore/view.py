@@ -74,9 +74,9 @@ class ViewExplorer(_DoneOnReward):
         ``probe_side_steps_m`` (or none) either way across it, horizontally, in rings outward: ring k holds the
         points whose larger step index on the two axes is k (the object probe is ring 0; the first steps, alone and
         together, ring 1), each ring across-major (no side step, then each side step either way). Each is clipped
-        into B; a point that B's edge makes equal to an earlier one, or to rollout 1's grasp point
-        (``replay_grasp_m``, tried), is left out. (0, 3) without ``object_first``
-        (docs/decisions.md#split.probe_steps_m).
+        into B; a point that B's edge makes equal to an earlier one, to rollout 1's grasp point
+        (``replay_grasp_m``, tried) or to the prior's (the search's origin), is left out. (0, 3) without
+        ``object_first`` (docs/decisions.md#split.probe_steps_m).
         """
         first = self.first_probe
         if first is None:
@@ -94,7 +94,7 @@ class ViewExplorer(_DoneOnReward):
         grid = [
             (max(ka, kc), a, c) for ka, a in both_ways(p.probe_side_steps_m) for kc, c in both_ways(p.probe_steps_m)
         ]
-        tried = [self.replay_grasp_m]
+        tried = [self.replay_grasp_m, self._prior[self._g]]  # rollout 1's, and the search's origin
         points: list[np.ndarray] = []
         for _ring, a, c in sorted(grid, key=lambda t: t[0]):  # stable: within a ring, across-major as built
             x = self.box.clip(first + a * side + c * closing)
@@ -106,13 +106,20 @@ class ViewExplorer(_DoneOnReward):
         return self._optimizer(self.params.local_optimizer, dict(self.params.local_optimizer_params or {}), bounds, x0)
 
     def _grasp_search(self, r0: float) -> CVTGraspSearch:
+        """The QD search from R_0 = ``r0``, rollout 1's reward; when rollout 1 grasped at the object probe
+        (``replay_grasp``), the probe joins the visited set and the prior's grasp point, the paper's origin, is asked
+        after the probes around it: its reward is R_0 (docs/decisions.md#split.replay_grasp).
+        """
         p = self.params
+        prior_grasp = self._prior[self._g]
+        deferred = not np.allclose(self.replay_grasp_m, prior_grasp, rtol=0.0, atol=1e-9)
         return CVTGraspSearch(
             box=self.box,
             centroids=lambda: self.centroids,
-            origin_m=self.replay_grasp_m,
-            origin_reward=r0,
-            reward_scale=None if p.variation_scale == "max" else (abs(r0) if r0 != 0 else 1.0),
+            origin_m=prior_grasp,
+            origin_reward=None if deferred else r0,
+            known=[(self.replay_grasp_m, r0)] if deferred else (),
+            reward_scale=None if p.variation_scale == "max" else "r0",
             sampler=self.sampler,
             make_optimizer=self._local_optimizer,
             rng=self._rng,

@@ -580,16 +580,37 @@ def test_viewil_replays_the_prior_with_its_grasp_row_at_the_object_probe():
         ours.tell(fb)
         assert ours.phase == "task" and ours.rollouts == 1 and ours.grasp_search is None
         assert np.allclose(ours.grasp_point, ours.first_probe)
-    # a missed probe: its reward is R_0 and its point the search's origin; the next ask is the next probe
+    # a missed probe joins the visited set; the probes around it follow, then the prior's grasp point, the
+    # paper's origin, whose reward becomes R_0 (the QD search's variation stays relative to it)
     world, problem = setup(task="move", object_noise=0.02, seed=1)
+    g = problem.subtask.grasp_index
     reg = Registry()
     ex = reg.create("explorers", "viewil", problem, registry=reg, seed=1, **FAST)
-    fb = world.feedback(ex.ask())
-    missed = replace(fb, holding=np.zeros(len(fb.holding), bool))
-    ex.tell(missed)
-    assert np.allclose(ex.grasp_search.visited, [ex.first_probe])
-    assert ex.grasp_search.visited_rewards.tolist() == [missed.rewards[problem.subtask.grasp_index + 1]]
-    assert np.allclose(ex.ask().positions_m[problem.subtask.grasp_index], ex.probes[0])
+
+    def miss(plan):
+        fb = world.feedback(plan)
+        return replace(fb, holding=np.zeros(len(fb.holding), bool))
+
+    first = miss(ex.ask())
+    ex.tell(first)
+    s = ex.grasp_search
+    prior_grasp = WORKSPACE.clip(problem.subtask.prior.hand.positions_m)[g]
+    assert np.allclose(s.visited, [prior_grasp, ex.first_probe])
+    assert np.isnan(s.visited_rewards[0]) and s.visited_rewards[1] == first.rewards[g + 1]
+    for probe in ex.probes:
+        plan = ex.ask()
+        assert np.allclose(plan.positions_m[g], probe) and s.last_mode == "first"
+        ex.tell(miss(plan))
+    plan = ex.ask()
+    assert np.allclose(plan.positions_m[g], prior_grasp) and s.last_mode == "origin"
+    told = miss(plan)
+    ex.tell(told)
+    assert s.visited_rewards[0] == told.rewards[g + 1] and len(s.visited) == 2 + len(ex.probes)
+    assert s.p_explore() == pytest.approx(
+        float(np.clip(ex.params.alpha * abs(s.visited_rewards[0]) / s.variation().max(), 0.0, 1.0))
+    )  # viewil's sigma over |R_0|, R_0 the prior's
+    ex.ask()
+    assert s.last_mode in ("explore", "exploit")
     # without the object probe there is nothing else to replay: the prior's grasp row, as the paper's
     reg = Registry()
     off = reg.create("explorers", "viewil", problem, registry=reg, seed=1, object_first=False, **FAST)
