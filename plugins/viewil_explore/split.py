@@ -1,7 +1,8 @@
 """The grasp/task split shared by VIEW and its "ours-bo" ablation (paper section 4.3).
 
-Rollout 1 replays the whole prior: it is the first try of the grasp (the prior's grasp point, or with
-``replay_grasp = "object"`` the object's grasp estimate; reward R_0 at row g+1). Until the robot holds the object
+Rollout 1 replays the whole prior: it is the first try of the grasp (the prior's grasp point, reward R_0 at row
+g+1; or with ``replay_grasp = "object"`` the object's grasp estimate, whose reward the grasp search is given with
+it, R_0 coming from the prior's grasp point later: ``ViewExplorer._grasp_search``). Until the robot holds the object
 at row g+1, plans are the grasp rows 0..g+1 with row g replaced by the grasp search's candidate. Once it holds, row
 g is fixed at that grasp (omega*_grasp) and the task rows g+1..n-1 are searched by one optimizer each
 (``TaskSearch``) in full plans. Losing the object once in the task phase is only a low reward; a grasp that loses it
@@ -84,11 +85,11 @@ class SplitExplorer(Explorer):
 
     @abstractmethod
     def _grasp_search(self, r0: float) -> GraspSearch:
-        """The grasp search, started from the prior's grasp point whose reward was ``r0``."""
+        """The grasp search after rollout 1 missed: ``r0`` is that rollout's reward at ``replay_grasp_m``."""
 
     @property
     def replay_grasp_m(self) -> np.ndarray:
-        """(3,) rollout 1's grasp point, whose reward is R_0: the prior's, or the object probe (``replay_grasp``)."""
+        """(3,) rollout 1's grasp point: the prior's, or the object probe (``replay_grasp``)."""
         probe = self.first_probe
         if self.params.replay_grasp == "object" and probe is not None:
             return probe
