@@ -64,6 +64,12 @@ class SplitParams(Params):
     regrasp_after: int = Field(
         0, ge=0, description="task rollouts in a row without the object before regrasping (0: never)"
     )
+    regrasp_on_tip_m: float = Field(
+        0.0,
+        ge=0,
+        le=0.5,
+        description="a task rollout whose object ends this much below its start counts toward regrasp_after, m (0: no)",
+    )
     correct_start: bool = Field(False, description="task rows start where the held object lands on the demonstration")
     object_first: bool = Field(False, description="the grasp search tries the object's grasp estimate first")
     replay_grasp: Literal["prior", "object"] = Field(
@@ -160,6 +166,7 @@ VIEWIL_DEPARTURES: dict[str, Any] = {
     "local_objective": "variation",
     "task_objective": "error",
     "regrasp_after": 3,
+    "regrasp_on_tip_m": 0.015,
     "object_margin_m": 0.07,
     "variation_scale": "r0",
     "alpha": 0.005,

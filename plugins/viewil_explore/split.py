@@ -165,11 +165,17 @@ class SplitExplorer(Explorer):
         else:
             assert self._task is not None
             self._task.tell(self._task_values(feedback)[k:], self._done_errors(feedback)[k:])
-            self._drops = 0 if held else self._drops + 1
+            self._drops = 0 if held and not self._tipped(feedback) else self._drops + 1
             if self._task.solved:
                 self._finish(feedback.plan)
             elif self.params.regrasp_after and self._drops >= self.params.regrasp_after:
                 self._regrasp()
+
+    def _tipped(self, feedback: Feedback) -> bool:
+        """The rollout left the object lower than it started by ``regrasp_on_tip_m`` (a cup set down on its side)."""
+        drop_m = self.params.regrasp_on_tip_m
+        r = feedback.rollout
+        return drop_m > 0 and float(r.object_start_m[2] - r.object_final_m[2]) > drop_m
 
     def _grasp_solved(self, feedback: Feedback) -> None:
         """Fix omega*_grasp, start the task search and learn from what this rollout already showed of the task."""

@@ -30,6 +30,7 @@ PAPER = {
     "local_objective": "reward",
     "task_objective": "reward",
     "regrasp_after": 0,
+    "regrasp_on_tip_m": 0.0,
     "object_margin_m": 0.0,
     "variation_scale": "max",
     "alpha": 0.1,

@@ -260,6 +260,43 @@ def test_a_grasp_that_keeps_dropping_the_object_is_rejected():
         ViewExplorer(problem, registry=Registry(), seed=0, regrasp_after=-1)
 
 
+def test_a_grasp_that_keeps_setting_the_object_down_on_its_side_is_rejected_with_regrasp_on_tip():
+    # the task rollouts hold the object, but each ends with it lower than it started (a cup on its side)
+    world = FakeWorld(task="move", cup_m=CUP, goal_m=GOAL)
+    problem = world.problem(noise_m=0.0, object_noise_m=0.0, rng=np.random.default_rng(0))
+    g = problem.subtask.grasp_index
+
+    def tipped(plan, drop_m):
+        fb = world.feedback(plan)
+        r = fb.rollout
+        low = replace(r, object_final_m=r.object_final_m - [0.0, 0.0, drop_m])
+        return replace(fb, object_error_m=fb.object_error_m + 0.1, rollout=low)
+
+    for tip_m, drop_m, rejected in ((0.015, 0.025, True), (0.015, 0.01, False), (0.0, 0.025, False)):
+        ex = ViewExplorer(problem, registry=Registry(), seed=0, regrasp_after=3, regrasp_on_tip_m=tip_m, freeze_m=1e-6)
+        fb = world.feedback(ex.ask())
+        assert fb.holding[g + 1]
+        ex.tell(replace(fb, object_error_m=fb.object_error_m + 0.1))  # the prior replay holds: task phase
+        for _ in range(3):
+            assert ex.phase == "task"
+            ex.tell(tipped(ex.ask(), drop_m))
+        assert (ex.phase == "grasp" and ex.regrasps == 1) is rejected, (tip_m, drop_m)
+    # a drop and a tip in a row count together; an upright rollout in between resets the count
+    ex = ViewExplorer(problem, registry=Registry(), seed=0, regrasp_after=2, regrasp_on_tip_m=0.015, freeze_m=1e-6)
+    fb = world.feedback(ex.ask())
+    ex.tell(replace(fb, object_error_m=fb.object_error_m + 0.1))
+    ex.tell(tipped(ex.ask(), 0.025))
+    ex.tell(tipped(ex.ask(), 0.0))
+    assert ex.phase == "task"
+    ex.tell(tipped(ex.ask(), 0.025))
+    plan = ex.ask()
+    fb = world.feedback(plan)
+    ex.tell(replace(fb, holding=np.zeros(len(plan), bool), object_error_m=fb.object_error_m + 0.1))
+    assert ex.phase == "grasp" and ex.regrasps == 1
+    with pytest.raises(ConfigError, match="regrasp_on_tip_m"):
+        ViewExplorer(problem, registry=Registry(), seed=0, regrasp_on_tip_m=-0.01)
+
+
 def test_task_rows_start_where_the_held_object_missed_undone():
     # pick: the grasp-success rollout carried the object to the noisy lift point; the lift row's optimizer must
     # start at prior - (object - demonstrated object), which in this rigid fake world lands on the demonstration
