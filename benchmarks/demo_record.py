@@ -7,10 +7,11 @@ times each from the call to the recording opening (what ``viewil demo record`` r
 the interpreter's start and imports) and sums the CPU time of this process and of its helpers. It checks that both
 ways wrote the same files, byte for byte, and prints a table of medians; ``--json`` adds one JSON line.
 
-``--ceiling`` first measures, in one world, what the drawing costs per frame in CPU seconds: the render with the
-segmentation pass (``FrameGrabber.grab``) and the labelling, encoding and writing (``RecordingWriter.write``), each
-alone; with C cores the frame rate cannot exceed C over their sum, less the fixed costs (the simulation, each
-process's interpreter, world and renderer start, the two warm-up renders per world). With it, each case's line also
+``--labels`` records the segmentation too (``viewil demo record --labels``). ``--ceiling`` first measures, in one
+world, what the drawing costs per frame in CPU seconds: the render (``FrameGrabber.grab``, with the segmentation
+pass under ``--labels``) and the labelling, encoding and writing (``RecordingWriter.write``), each alone; with C
+cores the frame rate cannot exceed C over their sum, less the fixed costs (the simulation, each process's
+interpreter, world and renderer start, the two warm-up renders per world). With it, each case's line also
 gives the fixed CPU seconds of a recording: its CPU time less its frames times that cost per frame (the serial and
 the parallel arm's medians; the parallel arm's includes each helper's start). CPU seconds depend on the machine's
 load much less than wall time does.
@@ -79,6 +80,7 @@ def record_once(args: argparse.Namespace, task: str, clutter: int, workers: int,
         width_px=args.width,
         height_px=args.height,
         renderer=args.renderer,
+        labels=args.labels,
     )
     cpu0, kids0 = _cpu_s()
     t0 = time.perf_counter()
@@ -104,7 +106,7 @@ def ceiling(args: argparse.Namespace, task: str, clutter: int, n: int = 24) -> d
     rig = make_rig(cfg, args.width, args.height)
     plan = plan_demo(task, cfg, clutter=clutter, workspace=world.workspace, camera=rig.camera, seed=args.seed)
     t = time.process_time()
-    hw = HumanWorld(cfg, rig, plan, args.renderer)
+    hw = HumanWorld(cfg, rig, plan, args.renderer, labels=args.labels)
     build = time.process_time() - t
     folder = Path(tempfile.mkdtemp(prefix="viewil-bench-ceiling-"))
     try:
@@ -115,16 +117,21 @@ def ceiling(args: argparse.Namespace, task: str, clutter: int, n: int = 24) -> d
         hw.grabber.warm_up()
         warm = time.process_time() - t
         writer = RecordingWriter(
-            path=folder / "r", camera=rig.camera, png_compression=1, segmentation_labels=hw.segmentation_labels
+            path=folder / "r",
+            camera=rig.camera,
+            png_compression=1,
+            segmentation_labels=hw.segmentation_labels if args.labels else None,
         )
         grab, write = [], []
         for i in np.linspace(0, len(poses) - 1, n).astype(int):
             hw.layout.apply(hw.client, poses[i])
             t = time.process_time()
-            rgb, depth, raw = hw.grabber.grab(links=True)
+            rgb, depth, raw = hw.grabber.grab(links=args.labels)
             grab.append(time.process_time() - t)
             t = time.process_time()
-            writer.write(len(write) / 20.0, rgb, depth, label_image(raw, hw.segmentation_table))  # type: ignore[arg-type]
+            writer.write(
+                len(write) / 20.0, rgb, depth, None if raw is None else label_image(raw, hw.segmentation_table)
+            )
             write.append(time.process_time() - t)
     finally:
         hw.close()
@@ -150,6 +157,7 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=available_cores(), help="render processes of the parallel arm")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--ceiling", action="store_true", help="first measure the drawing's CPU cost per frame")
+    ap.add_argument("--labels", action="store_true", help="record the segmentation too (demo record --labels)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     split = _Split()
@@ -158,7 +166,7 @@ def main() -> int:
     warnings.simplefilter("ignore")  # the EGL fallback warning, where --renderer auto falls back
     cases = [(c.split(":")[0], int(c.split(":")[1])) for c in args.cases.split(",")]
     print(
-        f"demo record, {args.width}x{args.height}, renderer {args.renderer}, seed {args.seed}, "
+        f"demo record, {args.width}x{args.height}, renderer {args.renderer}, labels {args.labels}, seed {args.seed}, "
         f"{available_cores()} cores available, parallel arm: {args.workers} workers; "
         f"load average {os.getloadavg()[0]:.2f}",
         flush=True,

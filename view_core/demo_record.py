@@ -41,7 +41,9 @@ class HumanDemo:
     objects; ``seed``: the same seed gives the same scene, motion and truth; ``fps``: frames per second;
     ``width_px``, ``height_px``: image size; ``renderer``: "auto" (the fastest that loads), or a plugin's own names;
     ``workers``: processes that draw the frames (None: the recorder decides, e.g. one per core; 1: no helper
-    process). The recording does not depend on it (a cache must not key on it).
+    process). The recording does not depend on it (a cache must not key on it). ``labels``: also write the
+    simulator's segmentation stream, which only the ``sim-truth`` detectors read (ablations); off, a recording
+    carries what a camera gives, and drawing it costs ~15% less CPU (docs/decisions.md#demo_record.labels).
     """
 
     task: HumanTask
@@ -52,6 +54,7 @@ class HumanDemo:
     height_px: int = 480
     renderer: str = "auto"
     workers: int | None = None
+    labels: bool = False
 
 
 class HumanDemoRecorder(ABC):
@@ -105,6 +108,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         height_px=args.height,
         renderer=args.renderer,
         workers=args.workers,
+        labels=args.labels,
     )
     out = record(demo, args.out, robot=args.robot)
     from view_core.recording import open_recording
@@ -142,6 +146,11 @@ def add_parser(sub: Any) -> None:
         type=int_arg(1, 256),
         default=None,
         help="processes that draw the frames (default: one per available core where the recording is long enough)",
+    )
+    rec.add_argument(
+        "--labels",
+        action="store_true",
+        help="also write the simulator's segmentation (for the sim-truth detectors' ablations; ~15%% more CPU)",
     )
     rec.add_argument("--out", required=True, help="the new folder to write the recording into")
     rec.set_defaults(func=_cmd_record)

@@ -307,8 +307,9 @@ def _video_demonstration(
         folder = Path(config.video)
     else:
         cache = demos.recordings if demos is not None else RecordingCache()
-        # one drawing process: trials already run one per core (the recording is the same either way)
-        human = HumanDemo(task=config.task, clutter=config.clutter, seed=seed, workers=1)
+        # one drawing process: trials already run one per core (the recording is the same either way); with the
+        # segmentation, so that every detector (sim-truth too) can read the trial's recording
+        human = HumanDemo(task=config.task, clutter=config.clutter, seed=seed, workers=1, labels=True)
         folder = cache.get(world, robot_key, human)
     extraction: dict[str, Any] = {
         "hand_detector": config.hand_detector,

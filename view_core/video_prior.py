@@ -319,7 +319,9 @@ class RecordingCache:
         self.recorded = 0
 
     def folder(self, robot_key: str, demo: HumanDemo) -> Path:
-        blob = json.dumps([robot_key, demo.task, demo.clutter, demo.seed, demo.fps, demo.width_px, demo.height_px])
+        blob = json.dumps(
+            [robot_key, demo.task, demo.clutter, demo.seed, demo.fps, demo.width_px, demo.height_px, demo.labels]
+        )
         digest = hashlib.sha256(blob.encode()).hexdigest()[:16]
         return self.root / f"{demo.task}-c{demo.clutter}-s{demo.seed}-{digest}"
 

@@ -5,10 +5,10 @@ in any frame), with the table, the manipulated object(s), ``clutter`` distractor
 demonstrator's hand (``viewil_sim.hand``), and writes into ``out_dir``:
 
 - the video, a ``viewil-rgbd`` recording (``view_core.recording``): colour, depth (the renderer's depth buffer in
-  metres along the optical axis), the camera's intrinsics and its pose in the robot base frame, and the
-  simulator's segmentation (for the ``sim-truth`` detectors only): ids named ``hand`` (1: the glove's fingers and
-  thumb), ``hand_palm`` (2: the palm and its patch) and, per object in ``scene.json``'s order, the object's palette
-  label (3, 4, ...: each object its own id); the sleeve, the table and the floor are 0;
+  metres along the optical axis), the camera's intrinsics and its pose in the robot base frame, and with
+  ``labels`` the simulator's segmentation (for the ``sim-truth`` detectors only): ids named ``hand`` (1: the
+  glove's fingers and thumb), ``hand_palm`` (2: the palm and its patch) and, per object in ``scene.json``'s
+  order, the object's palette label (3, 4, ...: each object its own id); the sleeve, the table and the floor are 0;
 - ``scene.json``: what a person sets up before the robot tries: the objects, their shapes and start poses (only a
   simulated robot's reset may read it: ``view_core.video_prior.scene_from_json``);
 - ``truth.json``, for evaluation only (the pipeline never reads it): ``tag`` (the manipulated object's palette
@@ -32,7 +32,8 @@ constraint, tried first, lagged ~1 cm behind a lift). It moves exactly with the 
 physics takes over again at the release (it settles on the table). ``contact`` is true exactly while it is held.
 
 Rendering: ``viewil_sim.renderer`` (EGL where it loads, its shadow map ``SHADOW_MAP_PX`` texels a side; else the
-tiny renderer with a warning), with the body-and-link segmentation mask. A recording is made in two steps:
+tiny renderer with a warning), with the body-and-link segmentation mask where ``labels`` asks for it (a second
+render pass). A recording is made in two steps:
 ``HumanWorld.simulate`` runs the physics and keeps, per frame, every body's pose vector (``viewil_sim.poses``);
 then the frames are drawn from those vectors, labelled, encoded and written, in this process (``workers=1``) or
 shared with helper processes that rebuild the same world (``viewil_sim.human_render``), one per core by default
@@ -366,13 +367,14 @@ def record_human(
                     "width_px": width_px,
                     "height_px": height_px,
                     "renderer": renderer,
+                    "labels": request.labels,
                 },
                 "parts": str(out / PARTS_DIR),
             }
             # started first: their interpreters and worlds come up while this process builds its own and simulates
             pool = RenderPool(helpers, setup=setup, parts=out / PARTS_DIR, out=out)
         try:
-            world = HumanWorld(cfg, rig, demo, renderer)
+            world = HumanWorld(cfg, rig, demo, renderer, labels=request.labels)
             try:
                 world.grabber.warm_up()  # before world_key: the first frame makes the EGL shadow map
                 truth, poses = world.simulate(per, fps)
@@ -398,7 +400,7 @@ def record_human(
                         camera=rig.camera,
                         provenance=provenance,
                         png_compression=PNG_COMPRESSION,
-                        segmentation_labels=world.segmentation_labels,
+                        segmentation_labels=world.segmentation_labels if world.labels else None,
                     )
                     draw_frames(world, recording, start=0, times_s=times_s, poses=poses)
                 else:
@@ -437,9 +439,12 @@ class HumanWorld:
 
     Built the same way from the same plan in any process: the same body ids, joints and segmentation table
     (``layout``, ``segmentation_table``), which is what lets another process draw its frames (``simulate``'s poses).
+    labels: its frames carry the segmentation (``segmentation_labels`` names the ids either way).
     """
 
-    def __init__(self, cfg: SimConfig, rig: CameraRig, demo: HumanDemo, renderer: RendererChoice) -> None:
+    def __init__(
+        self, cfg: SimConfig, rig: CameraRig, demo: HumanDemo, renderer: RendererChoice, *, labels: bool = False
+    ) -> None:
         try:
             import pybullet
             import pybullet_data
@@ -448,7 +453,7 @@ class HumanWorld:
             raise ModuleNotFoundError(
                 f"human demonstrations need pybullet ({exc}): pip install 'viewil[sim]'", name=exc.name
             ) from exc
-        self.cfg, self.rig, self.demo = cfg, rig, demo
+        self.cfg, self.rig, self.demo, self.labels = cfg, rig, demo, labels
         self._folder = tempfile.mkdtemp(prefix="viewil_human_")
         c = self.client = BulletClient(connection_mode=pybullet.DIRECT)
         try:

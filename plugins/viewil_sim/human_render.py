@@ -123,6 +123,7 @@ class RenderWorld(Protocol):
     rig: CameraRig
     grabber: FrameGrabber
     layout: PoseLayout
+    labels: bool
     segmentation_labels: dict[int, str]
     segmentation_table: np.ndarray
 
@@ -134,6 +135,7 @@ def world_key(world: RenderWorld, *, fingerprint: str, config_json: str) -> dict
     return {
         "renderer": world.grabber.kind,
         "shadow_map_px": world.grabber.shadow_map_px_drawn,
+        "labels": world.labels,
         "config": config_json,
         "plan": fingerprint,
         "layout": world.layout.to_json(),
@@ -204,8 +206,9 @@ def make_chunks(
 
 class FrameWriter:
     """A RecordingWriter fed by one background thread (order kept; at most ``depth`` frames pending), which also
-    turns the renderer's body-and-link mask into label ids through ``table`` (``viewil_sim.renderer.label_image``):
-    PNG encoding and the mask lookup release the GIL, so they run beside the next render.
+    turns the renderer's body-and-link mask, where a frame has one, into label ids through ``table``
+    (``viewil_sim.renderer.label_image``): PNG encoding and the mask lookup release the GIL, so they run beside
+    the next render.
     """
 
     def __init__(self, writer: RecordingWriter, table: np.ndarray, depth: int = 6) -> None:
@@ -215,14 +218,16 @@ class FrameWriter:
         self.pending: deque[Future[None]] = deque()
         self.depth = depth
 
-    def _write(self, index: int, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw: np.ndarray) -> None:
+    def _write(self, index: int, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw: np.ndarray | None) -> None:
         try:
-            self.writer.write(time_s, rgb, depth_m, label_image(raw, self.table))
+            self.writer.write(time_s, rgb, depth_m, None if raw is None else label_image(raw, self.table))
         except Exception as exc:
             raise FrameFailed(f"writing failed: {type(exc).__name__}: {exc}", frame=index) from exc
 
-    def put(self, index: int, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw: np.ndarray) -> None:
-        """Queue frame ``index`` (it must be the writer's next); waits while ``depth`` frames are pending."""
+    def put(self, index: int, time_s: float, rgb: np.ndarray, depth_m: np.ndarray, raw: np.ndarray | None) -> None:
+        """Queue frame ``index`` (it must be the writer's next; ``raw``: its mask, or None without labels); waits
+        while ``depth`` frames are pending.
+        """
         while len(self.pending) >= self.depth:
             self.pending.popleft().result()
         self.pending.append(self.pool.submit(self._write, index, time_s, rgb, depth_m, raw))
@@ -251,8 +256,9 @@ def draw_frames(
 ) -> None:
     """Draw frames ``start`` .. (times_s (n,), poses (n, k)) of ``world`` into ``writer`` and close it.
 
-    The world's renderer is warmed up first (``FrameGrabber.warm_up``). ``stop``: asked before each frame; true
-    stops drawing (another process failed). A failure raises ``FrameFailed`` with the frame's number.
+    The world's renderer is warmed up first (``FrameGrabber.warm_up``); frames carry the segmentation where
+    ``world.labels`` says (``writer`` must have ``segmentation_labels`` exactly then). ``stop``: asked before each
+    frame; true stops drawing (another process failed). A failure raises ``FrameFailed`` with the frame's number.
     """
     frames = FrameWriter(writer, world.segmentation_table)
     ok = False
@@ -264,10 +270,10 @@ def draw_frames(
             i = start + j
             try:
                 world.layout.apply(world.client, pose)
-                rgb, depth, raw = world.grabber.grab(links=True)
+                rgb, depth, raw = world.grabber.grab(links=world.labels)
             except Exception as exc:
                 raise FrameFailed(f"drawing failed: {type(exc).__name__}: {exc}", frame=i) from exc
-            frames.put(i, float(t), rgb, depth, raw)  # type: ignore[arg-type]  # links=True always gives the mask
+            frames.put(i, float(t), rgb, depth, raw)
         ok = True
     finally:
         frames.close(ok=ok)
@@ -291,7 +297,7 @@ def write_chunk(
         camera=world.rig.camera,
         provenance=provenance,
         png_compression=PNG_COMPRESSION,
-        segmentation_labels=world.segmentation_labels,
+        segmentation_labels=world.segmentation_labels if world.labels else None,
     )
     draw_frames(world, writer, start=chunk.start, times_s=chunk.times_s, poses=chunk.poses, stop=stop)
 

@@ -46,7 +46,7 @@ def _serve(channel: IO[str]) -> None:
         request["task"], cfg, clutter=request["clutter"], workspace=workspace, camera=rig.camera, seed=request["seed"]
     )
     parts = Path(setup["parts"])
-    world = HumanWorld(cfg, rig, demo, request["renderer"])
+    world = HumanWorld(cfg, rig, demo, request["renderer"], labels=bool(request["labels"]))
     try:
         world.grabber.warm_up()  # now, while the simulating process still simulates
         _send(channel, {"ready": world_key(world, fingerprint=demo.fingerprint(), config_json=cfg.model_dump_json())})

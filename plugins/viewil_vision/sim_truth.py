@@ -1,9 +1,10 @@
 """``sim-truth``: the hand and the objects read from a simulated recording's segmentation, for ablations.
 
-A simulated recording (``viewil demo record``) carries, besides colour and depth, the simulator's label image of
-every frame (``view_core.recording``: ids named by ``segmentation_labels``). These detectors read it instead of the
-image, so that an ablation can tell the errors of detection from those of the rest of prior extraction. They are
-simulator truth, not a method: a camera gives no segmentation, and on a frame without one they raise.
+A simulated recording made with ``labels`` (``viewil demo record --labels``; a campaign trial's own recording
+always) carries, besides colour and depth, the simulator's label image of every frame (``view_core.recording``:
+ids named by ``segmentation_labels``). These detectors read it instead of the image, so that an ablation can tell
+the errors of detection from those of the rest of prior extraction. They are simulator truth, not a method: a
+camera gives no segmentation, and on a frame without one they raise.
 
 - ``SimTruthHandDetector`` (entry point ``sim-truth``, group ``viewil.hand_detectors``): the hand is the pixels
   labelled ``hand`` or ``hand_palm`` (glove and fingers; the sleeve is unlabelled); its box their bounding box; the
@@ -62,8 +63,8 @@ def _label_image(owner: str, frame: Frame) -> tuple[np.ndarray, Mapping[int, str
     if seg is None:
         raise ConfigError(
             f"{owner}: frame {frame.index} has no segmentation: sim-truth reads the simulator's label image, which "
-            "only simulated recordings (viewil demo record) carry; on a real recording use an image detector "
-            "(marker, color)"
+            "only simulated recordings carry, when recorded with it (viewil demo record --labels); on a real "
+            "recording use an image detector (marker, color)"
         )
     ids = np.asarray(seg)
     if ids.ndim != 2 or not np.issubdtype(ids.dtype, np.integer) or (ids.size and int(ids.min()) < 0):

@@ -14,6 +14,7 @@ from plugin_fakes import registry_with
 from view_core import demo_record
 from view_core.demo_record import HUMAN_TASKS, HumanDemo, HumanDemoRecorder, add_parser, record
 from view_core.errors import PluginInterfaceError
+from view_core.recording import open_recording
 
 
 class RecordingFakeWorld(FakeWorld, HumanDemoRecorder):
@@ -79,6 +80,8 @@ def test_the_parser_has_the_documented_defaults_and_choices():
         "pybullet-panda",
         "D",
     )
+    assert args.labels is False  # what a camera gives; the segmentation only on request
+    assert parser().parse_args(["demo", "record", "--task", "pick", "--labels", "--out", "D"]).labels is True
     assert args.func is demo_record._cmd_record
     assert HUMAN_TASKS == ("pick", "push", "move", "sequence")
     for bad in (["--task", "wave"], ["--task", "pick", "--clutter", "-1"], ["--task", "pick", "--fps", "1.5"]):
@@ -86,16 +89,19 @@ def test_the_parser_has_the_documented_defaults_and_choices():
             parser().parse_args(["demo", "record", *bad, "--out", "D"])
 
 
-def test_the_command_records_with_the_simulated_panda(tmp_path, capsys):
+@pytest.mark.parametrize("labels", [False, True])
+def test_the_command_records_with_the_simulated_panda(tmp_path, capsys, labels):
     out = tmp_path / "rec"
     args = parser().parse_args(
         ["demo", "record", "--task", "pick", "--width", "32", "--height", "24", "--renderer", "tiny", "--out", str(out)]
+        + ["--labels"] * labels
     )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert args.func(args) == 0
     assert capsys.readouterr().out.strip() == str(out)
     assert {"recording.json", "scene.json", "truth.json"} <= {p.name for p in out.iterdir()}
+    assert open_recording(out).has_segmentation is labels
 
 
 def test_the_core_module_imports_no_plugin():

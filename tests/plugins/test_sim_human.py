@@ -21,12 +21,19 @@ from view_core.registry import Registry
 W, H = 160, 120
 
 
-def record(world, out, task="pick", *, clutter=2, seed=3, width=W, height=H, renderer="auto"):
+def record(world, out, task="pick", *, clutter=2, seed=3, width=W, height=H, renderer="auto", labels=True):
     # where EGL does not load the fallback warns; that is tested below, and not a failure of these tests
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EglUnavailableWarning)
         demo = HumanDemo(
-            task=task, clutter=clutter, seed=seed, fps=20, width_px=width, height_px=height, renderer=renderer
+            task=task,
+            clutter=clutter,
+            seed=seed,
+            fps=20,
+            width_px=width,
+            height_px=height,
+            renderer=renderer,
+            labels=labels,
         )
         return world.record_human(demo, out)
 
@@ -139,6 +146,25 @@ def test_the_recording_carries_the_simulators_segmentation_with_one_id_per_objec
     for i in range(0, len(rec), 5):
         seen |= set(np.unique(rec.segmentation(i)).tolist())
     assert seen == set(range(len(rec.segmentation_labels) + 1))  # nothing, the hand, its palm and every object
+
+
+def test_without_labels_the_recording_is_what_a_camera_gives_with_the_same_colour_and_depth(world, pick, tmp_path):
+    out, _, _ = pick
+    plain = record(world, tmp_path / "plain", labels=False)
+    rec = open_recording(plain)
+    assert not rec.has_segmentation and dict(rec.segmentation_labels) == {}
+    assert not (plain / "segmentation").exists()
+    assert "segmentation_labels" not in json.loads((plain / "recording.json").read_text())
+    # the segmentation is a pass of its own: the colour and depth files are the labelled recording's, byte for byte
+    labelled = open_recording(out)
+    assert len(rec) == len(labelled)
+    for name in ("color", "depth"):
+        for f in sorted((out / name).iterdir()):
+            assert (plain / name / f.name).read_bytes() == f.read_bytes(), f"{name}/{f.name}"
+    for name in ("truth.json", "scene.json"):
+        assert (plain / name).read_bytes() == (out / name).read_bytes()
+    with pytest.raises(ConfigError, match=r"no segmentation: .*viewil demo record --labels"):
+        Registry().create("hand_detectors", "sim-truth").detect_frame(rec.frame(0))
 
 
 def test_sim_truth_finds_the_true_wrist_and_cup_in_the_recording(pick):

@@ -41,10 +41,12 @@ def world():
     return PandaWorld()
 
 
-def record(world, out, *, task="pick", clutter=2, seed=3, **kw):
+def record(world, out, *, task="pick", clutter=2, seed=3, labels=False, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EglUnavailableWarning)  # where EGL does not load: the tiny renderer
-        demo = HumanDemo(task=task, clutter=clutter, seed=seed, fps=20, width_px=W, height_px=H, renderer="auto")
+        demo = HumanDemo(
+            task=task, clutter=clutter, seed=seed, fps=20, width_px=W, height_px=H, renderer="auto", labels=labels
+        )
         return record_human(world.config, demo, out_dir=out, workspace=world.workspace, **kw)
 
 
@@ -77,6 +79,13 @@ def test_frames_drawn_by_other_interpreters_are_the_same_bytes(world, serial, tm
 def test_the_simulating_process_and_a_helper_sharing_the_frames_give_the_same_bytes(world, serial, tmp_path):
     shared = record(world, tmp_path / "shared", workers=2, chunk_frames=4)
     assert_same_files(serial, shared)
+
+
+def test_with_labels_a_helpers_segmentation_is_the_same_bytes_too(world, tmp_path):
+    alone = record(world, tmp_path / "alone", workers=1, labels=True)
+    shared = record(world, tmp_path / "shared", workers=2, chunk_frames=4, labels=True)
+    assert open_recording(shared).has_segmentation
+    assert_same_files(alone, shared)
 
 
 def test_a_frame_that_fails_in_a_helper_names_its_frame_and_leaves_no_recording(world, tmp_path, monkeypatch):
@@ -147,6 +156,7 @@ def scene(world):
             "width_px": W,
             "height_px": H,
             "renderer": kind,
+            "labels": False,
         },
     }
     return setup, key, poses
