@@ -7,7 +7,8 @@ folder. The core names no plugin: ``record`` creates the robot through the Regis
 this interface.
 
 ``add_parser(sub)`` adds ``demo record --task {pick,push,move,sequence} [--clutter N] [--seed S] [--fps 20]
-[--width 640 --height 480] [--robot pybullet-panda] [--renderer auto] [--workers N] --out DIR`` to the main parser.
+[--width 640 --height 480] [--robot pybullet-panda] [--renderer auto] [--workers N] [--labels] --out DIR`` to the main
+parser.
 """
 
 from __future__ import annotations

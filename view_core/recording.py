@@ -405,7 +405,8 @@ class Recording:
         index = self._index(index)
         if not self.has_segmentation:
             raise RecordingError(
-                "this recording has no segmentation stream (simulator truth: only simulated recordings carry one)",
+                "this recording has no segmentation stream (simulator truth: only simulated recordings made with "
+                "viewil demo record --labels carry one)",
                 path=self.path / SIDECAR,
             )
         cv2 = _cv2()

@@ -19,9 +19,9 @@ The simulated robot's reset takes the first target's start pose from ``scene.jso
 (distractors, a sequence's second target) as ``Scene.others`` (``scene_from_json``).
 
 A trial with ``prior`` "video" or "video-truth" and no ``LearnConfig.video`` records its own demonstration
-(``HumanDemo(task, clutter, seed)``) through its robot's ``HumanDemoRecorder``, into a ``RecordingCache``: a
-folder per (robot configuration, task, clutter, seed) under one root, recorded once and reused, so every arm of
-a study (and every later run) learns from the same video.
+(``HumanDemo(task, clutter, seed, labels=True)``) through its robot's ``HumanDemoRecorder``, into a
+``RecordingCache``: a folder per (robot configuration, task, clutter, seed) under one root, recorded once and
+reused, so every arm of a study (and every later run) learns from the same video.
 """
 
 from __future__ import annotations

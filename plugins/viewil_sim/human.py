@@ -339,6 +339,8 @@ def record_human(
     per = _check_fps(fps)
     if width_px < 16 or height_px < 12:
         raise ConfigError(f"demo record: the image must be at least 16 x 12 pixels, got {width_px} x {height_px}")
+    if not isinstance(request.labels, bool):
+        raise ConfigError(f"demo record: labels must be true or false, got {request.labels!r}", key="labels")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError(
             f"demo record: workers must be an integer >= 1 (or None: auto), got {workers!r}", key="workers"

@@ -89,7 +89,7 @@ _PREFETCH = 2
 WORKER_START_S = 1.0
 #: what drawing and writing one frame costs with EGL on llvmpipe, for ``auto_workers``: a fixed part and a part per
 #: pixel (2-core machine, 2026-12-21, the 1024-texel shadow map: ~7 ms at 64 x 48; ~54 ms of CPU at 640 x 480 with
-#: the segmentation and PNGs: grab ~40, write ~14)
+#: the segmentation and PNGs: grab ~40, write ~14; without the segmentation, the default, ~15% less: an overestimate)
 FRAME_FIXED_S = 0.007
 FRAME_PER_PIXEL_S = 1.5e-7
 log = logging.getLogger("viewil_sim.human_render")

@@ -53,7 +53,8 @@ class SimTruthParams(Params):
 def _no_rgb(owner: str) -> ConfigError:
     return ConfigError(
         f"{owner}.detect: sim-truth reads the simulator's segmentation, which an RGB image does not carry; call "
-        "detect_frame(frame) with a frame of a simulated recording (viewil demo record), as prior extraction does"
+        "detect_frame(frame) with a frame of a simulated recording made with viewil demo record --labels, as prior "
+        "extraction does"
     )
 
 
@@ -62,9 +63,9 @@ def _label_image(owner: str, frame: Frame) -> tuple[np.ndarray, Mapping[int, str
     seg = frame.segmentation
     if seg is None:
         raise ConfigError(
-            f"{owner}: frame {frame.index} has no segmentation: sim-truth reads the simulator's label image, which "
-            "only simulated recordings carry, when recorded with it (viewil demo record --labels); on a real "
-            "recording use an image detector (marker, color)"
+            f"{owner}: frame {frame.index} has no segmentation: sim-truth reads the simulator's label image, a "
+            "stream only a simulated recording made with viewil demo record --labels carries; record it again "
+            "with --labels, or use an image detector (marker, color)"
         )
     ids = np.asarray(seg)
     if ids.ndim != 2 or not np.issubdtype(ids.dtype, np.integer) or (ids.size and int(ids.min()) < 0):

@@ -386,7 +386,7 @@ def test_a_recording_without_segmentation_has_none_and_says_so_when_asked(tmp_pa
     assert not r.has_segmentation and frame.segmentation is None and dict(frame.segmentation_labels) == {}
     assert "segmentation_labels" not in sidecar(tmp_path / "r")
     assert not (tmp_path / "r" / "segmentation").exists()
-    with pytest.raises(RecordingError, match="no segmentation stream .*only simulated recordings carry one"):
+    with pytest.raises(RecordingError, match="no segmentation stream .*made with viewil demo record --labels"):
         r.segmentation(0)
 
 

@@ -321,6 +321,12 @@ def test_auto_workers_uses_the_cores_only_where_a_helper_pays():
     assert auto_workers(CHUNK_FRAMES, 4096, 4096, cores=8) == 1  # one chunk
 
 
+def test_labels_must_be_a_bool(world, tmp_path):
+    with pytest.raises(ConfigError, match="labels must be true or false, got 'yes'"):
+        record(world, tmp_path / "r", labels="yes")
+    assert not (tmp_path / "r").exists()
+
+
 def test_workers_must_be_a_positive_integer(world, tmp_path):
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ConfigError, match="workers must be an integer >= 1"):

@@ -95,7 +95,7 @@ def test_an_rgb_image_or_a_frame_without_segmentation_is_refused_with_the_reason
         with pytest.raises(ConfigError, match=r"detect_frame\(frame\) with a frame of a simulated recording"):
             detector.detect(rgb)
         real = Frame(index=3, time_s=0.1, rgb=rgb, depth_m=np.ones(rgb.shape[:2], np.float32))
-        with pytest.raises(ConfigError, match="frame 3 has no segmentation: .* only simulated recordings"):
+        with pytest.raises(ConfigError, match="frame 3 has no segmentation: .* viewil demo record --labels"):
             detector.detect_frame(real)
 
 
