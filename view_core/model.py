@@ -535,7 +535,8 @@ class Feedback:
         return bool(self.holding[row]) and not self.object_lost
 
     def solved_from(self, row: int, freeze_m: float) -> bool:
-        """Held at ``row`` and every row from ``row`` on has its object error under ``freeze_m`` metres: the test the
-        explorers share for "this rollout did the task".
+        """Held at ``row`` and the last row (where the object ends: the task's outcome) has its object error under
+        ``freeze_m`` metres: the test the explorers share for "this rollout did the task"
+        (docs/decisions.md#task.full_plan_success).
         """
-        return self.held_at(row) and bool(np.all(self.object_error_m[row:] < freeze_m))
+        return self.held_at(row) and bool(self.object_error_m[-1] < freeze_m)

@@ -57,9 +57,9 @@ class UnifiedBO(_OnePlanExplorer):
 
     Each row is boxed ``prior +- delta_m`` within the workspace, x0 = the prior; the value is the sum over those
     rows of the rewards (``objective="reward"``, the paper's) or of minus the object errors (``"error"``, as viewil's
-    task phase). Done when one rollout holds the object at row g+1 and has every task row (g+1..n-1) under
-    ``freeze_m``: the split explorers' success test, so the comparison is about the search, not the criterion
-    (rows before the grasp see a static object, whose error is ~0: the camera's bias cancels).
+    task phase). Done when one rollout holds the object at row g+1 and has its last row under ``freeze_m``
+    (``Feedback.solved_from``): the split explorers' success test, so the comparison is about the search, not the
+    criterion.
 
     Parameters: ``UnifiedBOParams``: each row's box and the done test are the split explorers' (so the comparison
     is about the search, not the criterion), and the optimizer's defaults are their task phase's.

@@ -150,7 +150,9 @@ class UnifiedBOParams(Params):
     object_margin_m: float = Field(
         0.0, ge=0, description="half-width of a cube around the object estimate united into B, m (0: the paper's B)"
     )
-    freeze_m: float = Field(0.025, gt=0, description="done when every task row's object error is under this, m")
+    freeze_m: float = Field(
+        0.025, gt=0, description="done when held at g+1 and the last row's object error is under this, m"
+    )
     objective: Literal["error", "reward"] = Field("reward", description="summed reward, or minus object error")
 
 

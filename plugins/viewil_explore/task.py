@@ -6,9 +6,10 @@ error is under ``freeze_m``: its optimizer stops and the point that got there is
 optimizers drive down: the 3-D object error, or, for optimizers of a pixel reward, that reward's distance in metres
 of the object's least visible motion (``reward_distance_m``; docs/decisions.md#split.done_on). A frozen row whose
 error rises again (another row moved the object, or the physics varied) thaws and its optimizer resumes
-(docs/decisions.md#task.freeze_thaw). The search is solved when one rollout has every task row under ``freeze_m``, so
-the plan it returns is a real full-plan success, not a stitch of rows from different rollouts
-(docs/decisions.md#task.full_plan_success).
+(docs/decisions.md#task.freeze_thaw). The search is solved when one rollout has its last row under ``freeze_m``: the
+task's outcome, where the object ends, matches the demonstration's (Algorithm 4's "while task is not successful";
+the paper's simulations judge a task by it). The plan it returns is the rollout's own, never a stitch of rows from
+different rollouts (docs/decisions.md#task.full_plan_success).
 """
 
 from __future__ import annotations
@@ -96,7 +97,8 @@ class TaskSearch(AskTell):
 
         covered: (R,) bool, rows that rollout visited at ``positions_m`` (R, 3) metres. Each covered row's optimizer
         is asked once; when the answer is the point that rollout visited, it is told the observed reward at once, and
-        any other answer is kept as that row's next point. Solved when every row was covered and under ``freeze_m``.
+        any other answer is kept as that row's next point. Solved when the last row was told so and is under
+        ``freeze_m``.
         """
         if self.pending is not None:
             raise AskTellOrderError("TaskSearch: prefeed() while an ask() is pending")
@@ -110,7 +112,6 @@ class TaskSearch(AskTell):
             if not np.allclose(pending, positions_m[i], rtol=0, atol=1e-9):
                 cov[i] = False
         self._update(cov, np.asarray(positions_m, dtype=np.float64), rewards, errors_m)
-        self.solved = self.solved and bool(np.all(np.asarray(covered, dtype=bool)))
 
     def _update(self, rows: np.ndarray, positions: np.ndarray, rewards: np.ndarray, errors_m: np.ndarray) -> None:
         r = np.asarray(rewards, dtype=np.float64).reshape(-1)
@@ -123,4 +124,5 @@ class TaskSearch(AskTell):
                 self._opts[i].tell(pending, float(r[i]))
                 self._pending[i] = None
             self._frozen[i] = positions[i].copy() if e[i] < self.freeze_m else None
-        self.solved = bool(np.all(rows) and np.all(e < self.freeze_m))
+        # the last row is where the object ends: the task's outcome (docs/decisions.md#task.full_plan_success)
+        self.solved = bool(rows[-1] and e[-1] < self.freeze_m)

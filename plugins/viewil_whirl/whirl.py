@@ -24,9 +24,9 @@ batch has no exploration draws. Ties in a ranking are broken in a seeded random 
 does not always elect the earliest rollouts (docs/decisions.md#whirl.ranking_ties).
 
 There is no grasp/task split: every plan covers the whole subtask, and ``phase`` is always "task". Done when one
-rollout holds the object at row g+1 and has every row from g+1 on under ``freeze_m`` object error, the test the
-split explorers and the unified-BO baseline use, so the comparison is about the search, not the criterion; rows
-before the grasp are left out, as no correction changes their error (docs/decisions.md#whirl.freeze_m). The learn
+rollout holds the object at row g+1 and has its last row (where the object ends) under ``freeze_m`` object error,
+the test the split explorers and the unified-BO baseline use, so the comparison is about the search, not the
+criterion (docs/decisions.md#whirl.freeze_m). The learn
 loop caps the rollouts at its budget (docs/decisions.md#learn.budget).
 """
 
@@ -60,7 +60,9 @@ class WhirlParams(Params):
     lr: float = Field(0.01, gt=0, description="Adam's learning rate")
     init_std_m: float = Field(0.1, gt=0, description="per-coordinate std of the initial task VAE's corrections, m")
     min_std_m: float = Field(0.005, gt=0, description="floor of the VAEs' per-coordinate std, m")
-    freeze_m: float = Field(0.025, gt=0, description="done when every row from g+1 is under this object error, m")
+    freeze_m: float = Field(
+        0.025, gt=0, description="done when held at g+1 and the last row is under this object error, m"
+    )
 
     @model_validator(mode="after")
     def _elites_fit_a_batch(self) -> WhirlParams:

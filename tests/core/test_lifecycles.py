@@ -183,6 +183,8 @@ def test_plan_and_feedback_helpers():
     assert fb.held_at(1) and not fb.held_at(3)
     assert fb.solved_from(2, freeze_m=0.025) and not fb.solved_from(3, freeze_m=0.025)  # not held at row 3
     assert fb.solved_from(1, freeze_m=0.025) and not fb.solved_from(1, freeze_m=0.015)
+    # only the last row, where the object ends, is judged
+    assert feedback(plan, holding=held, errors=np.array([0.0, 0.05, 0.05, 0.01])).solved_from(1, freeze_m=0.025)
     assert not feedback(plan, holding=held, errors=np.zeros(4), lost=True).solved_from(1, freeze_m=0.025)
 
 

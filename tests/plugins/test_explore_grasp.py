@@ -236,12 +236,23 @@ def test_task_rows_freeze_thaw_and_solve_in_one_rollout():
     assert np.array_equal(p2[0], p1[0])  # the frozen row keeps its point ...
     assert len(made[0].told) == 1  # ... and its optimizer is not asked again
     assert np.allclose(p2[1], x0[1] + [0, 0.01, 0]) and made[1].told[-1][1] == -5.0
-    t.tell(np.array([-3.0, -1.0]), np.array([0.03, 0.01]))  # row 0 rose again: it thaws; row 1 freezes
-    assert t.frozen.tolist() == [False, True] and not t.solved
+    t.tell(np.array([-3.0, -4.0]), np.array([0.03, 0.04]))  # row 0 rose again: it thaws
+    assert t.frozen.tolist() == [False, False] and not t.solved
     p3 = t.ask()
-    assert np.allclose(p3[0], x0[0] + [0, 0.01, 0]) and np.array_equal(p3[1], p2[1])
+    assert np.allclose(p3[0], x0[0] + [0, 0.01, 0]) and np.allclose(p3[1], x0[1] + [0, 0.02, 0])
     t.tell(np.array([-1.0, -1.0]), np.array([0.015, 0.01]))
     assert t.solved and t.frozen.all()
+
+
+def test_task_search_is_solved_by_the_last_row():
+    # the last row is where the object ends: an earlier row still off does not keep the task from being done
+    t, _, _ = task_search()
+    t.ask()
+    t.tell(np.array([-1.0, -5.0]), np.array([0.01, 0.05]))  # an earlier row under freeze_m is not enough
+    assert not t.solved
+    t.ask()
+    t.tell(np.array([-3.0, -1.0]), np.array([0.03, 0.01]))
+    assert t.solved and t.frozen.tolist() == [False, True]
 
 
 def test_task_search_order_is_enforced():
@@ -263,4 +274,11 @@ def test_prefeed_learns_from_the_grasp_rollout():
     assert np.array_equal(p, x0)  # row 0 frozen at the prior's point, row 1 asks its x0
     t2, _, x0 = task_search()
     t2.prefeed(np.array([True, True]), x0, np.array([-0.1, -0.1]), np.array([0.01, 0.015]))
-    assert t2.solved  # the grasp rollout already showed every task row under freeze_m
+    assert t2.solved  # the grasp rollout already showed the last row under freeze_m
+    t3, _, x0 = task_search()
+    t3.prefeed(np.array([True, True]), x0, np.array([-0.1, -0.1]), np.array([0.05, 0.015]))
+    assert t3.solved and t3.frozen.tolist() == [False, True]
+    t4, _, x0 = task_search()
+    off = x0 + [0.0, 0.05, 0.0]  # the last row visited elsewhere than its optimizer's first point: not told, unsolved
+    t4.prefeed(np.array([True, True]), np.array([x0[0], off[1]]), np.array([-0.1, -0.1]), np.array([0.01, 0.01]))
+    assert not t4.solved

@@ -93,9 +93,10 @@ def test_grasp_success_starts_the_task_phase_with_the_grasp_fixed():
     for plan in task_plans:
         assert len(plan) == 4 and np.array_equal(plan.positions_m[0], prior[0])
         assert np.array_equal(plan.positions_m[1], ex.grasp_point)
-    # the last rollout is a real full-plan success: every task row under freeze_m, and it is the solution
+    # the last rollout is a real full-plan success: held, the last row (where the object ends) under freeze_m, and
+    # it is the solution
     fb = world.feedback(ex.solution)
-    assert ex.solution is out["plans"][-1] and fb.holding[2] and np.all(fb.object_error_m[2:] < ex.params.freeze_m)
+    assert ex.solution is out["plans"][-1] and fb.holding[2] and fb.object_error_m[-1] < ex.params.freeze_m
     assert ex.phase == "task"
     with pytest.raises(AskTellOrderError, match="solved"):
         ex.ask()

@@ -319,8 +319,10 @@ def test_plans_are_clipped_into_the_workspace_and_keep_the_prior_gripper():
 # learning on the fake world -----------------------------------------------------------------------------------------
 def test_batch_mean_return_improves_over_iterations_at_moderate_noise():
     world = FakeWorld("move", noise_m=0.05, seed=1)  # the prior's grasp row is 8 cm off: its replay misses
-    ex = whirl(world, seed=1, batch_size=20, elite_count=6, init_std_m=0.05)
+    # a done test that never passes, so the eight batches run: this measures the learning, not when it stops
+    ex = whirl(world, seed=1, batch_size=20, elite_count=6, init_std_m=0.05, freeze_m=1e-9)
     drive(ex, world.feedback, 160)
+    assert not ex.done
     means = ex.returns[: ex.returns.size // 20 * 20].reshape(-1, 20).mean(axis=1)
     # the first batch grasps (almost) nothing and scores about the prior's return (-0.34, summed metres over the
     # four rows); once grasps are found the elites carry the object towards the task waypoints. Across seeds 0-11
