@@ -38,8 +38,8 @@ def _json_line(obj: Any) -> None:
 
 
 def _robot_params(args: argparse.Namespace) -> dict[str, Any]:
-    """The robot's parameters from --robot-config, --run-dir and --resume (a robot that takes no run_dir, such as
-    pybullet-panda, refuses them by name when it is created).
+    """The robot's parameters from --robot-config, --run-dir and --resume; a flag the robot's parameters have no
+    field for (pybullet-panda stores no run and reads no config file) is refused here by its flag's name.
     """
     params: dict[str, Any] = {}
     if args.robot_config:
@@ -49,6 +49,15 @@ def _robot_params(args: argparse.Namespace) -> dict[str, Any]:
     if args.run_dir:
         params["run_dir"] = args.run_dir
         params["resume"] = bool(args.resume)
+    if params:
+        from view_core.registry import Registry
+
+        fields = getattr(getattr(Registry().load("robots", args.robot), "Params", None), "model_fields", None)
+        for flag, field in (("--robot-config", "robot_config"), ("--run-dir", "run_dir")):
+            if field in params and fields is not None and field not in fields:
+                args.parser.error(
+                    f"{flag}: robot {args.robot!r} takes no {field} (a robot that does: ur10-zenoh, over Zenoh)"
+                )
     return params
 
 

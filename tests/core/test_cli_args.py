@@ -57,3 +57,12 @@ def test_an_empty_plugin_name_is_a_one_line_configuration_error(capsys):
     assert main(["learn", "--task", "pick", "--robot", "", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("viewil: invalid configuration: robot: ") and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(("flag", "field"), [("--run-dir", "run_dir"), ("--robot-config", "robot_config")])
+def test_learn_refuses_a_robot_flag_the_robot_has_no_field_for(capsys, tmp_path, flag, field):
+    # pybullet-panda stores no run and reads no config file: the error names the flag, not a robot parameter
+    err = usage_error(capsys, "learn", "--task", "pick", flag, str(tmp_path / "x"))
+    assert err.startswith(f"viewil learn: error: {flag}: robot 'pybullet-panda' takes no {field}"), err
+    assert "ur10-zenoh" in err
+    assert not (tmp_path / "x").exists()
