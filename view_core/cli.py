@@ -52,9 +52,9 @@ def _robot_params(args: argparse.Namespace) -> dict[str, Any]:
     if params:
         from view_core.registry import Registry
 
-        fields = getattr(getattr(Registry().load("robots", args.robot), "Params", None), "model_fields", None)
+        model = Registry().params_model("robots", args.robot)
         for flag, field in (("--robot-config", "robot_config"), ("--run-dir", "run_dir")):
-            if field in params and fields is not None and field not in fields:
+            if field in params and model is not None and field not in model.model_fields:
                 args.parser.error(
                     f"{flag}: robot {args.robot!r} takes no {field} (a robot that does: ur10-zenoh, over Zenoh)"
                 )
