@@ -10,7 +10,7 @@ from view_core.checks import Seed, check_int, check_real, int_seed, seed_sequenc
 from view_core.errors import ShapeError
 from view_core.model import Box
 
-__all__ = ["cvt_centroids", "grasp_box", "local_box"]
+__all__ = ["cvt_centroids", "grasp_box", "local_box", "task_box"]
 
 
 def grasp_box(
@@ -40,6 +40,24 @@ def grasp_box(
     a, b = o - delta * j, h + delta * j
     lower = np.minimum(np.minimum(a, b), o - margin)
     upper = np.maximum(np.maximum(a, b), o + margin)
+    return Box(lower=lower, upper=upper).intersect(workspace)
+
+
+def task_box(
+    start_m: np.ndarray, object_m: np.ndarray, *, delta_m: float, object_margin_m: float, workspace: Box
+) -> Box:
+    """A task row's search box, metres: the cube ``start_m +- delta_m`` united with the cube ``object_m +-
+    object_margin_m`` around the object's demonstrated position at that row, then intersected with ``workspace``.
+
+    The hand carrying the object must come near where the demonstration's object was, so the box covers that point
+    however far the noisy prior put the row (docs/decisions.md#split.task_object_margin_m).
+    """
+    x = as_array("task_box.start_m", start_m, (3,))
+    o = as_array("task_box.object_m", object_m, (3,))
+    delta = check_real("task_box", "delta_m", delta_m, low=0.0)
+    margin = check_real("task_box", "object_margin_m", object_margin_m, low=0.0)
+    lower = np.minimum(x - delta, o - margin)
+    upper = np.maximum(x + delta, o + margin)
     return Box(lower=lower, upper=upper).intersect(workspace)
 
 

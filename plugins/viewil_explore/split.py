@@ -23,7 +23,7 @@ from view_core.registry import Registry
 from viewil_explore.grasp import GraspSearch
 from viewil_explore.params import TASK_OPTIMIZER_DEFAULTS, SplitParams
 from viewil_explore.plans import prior_positions, rows_plan
-from viewil_explore.regions import grasp_box
+from viewil_explore.regions import grasp_box, task_box
 from viewil_explore.task import TaskSearch
 
 __all__ = ["SplitExplorer", "TASK_OPTIMIZER_DEFAULTS"]
@@ -187,7 +187,11 @@ class SplitExplorer(Explorer):
         ws = self.problem.workspace
         p = self.params
         x0 = self._corrected_start(feedback, task_rows, prior_x) if p.correct_start else prior_x
-        boxes = [Box(lower=x - p.task_delta_m, upper=x + p.task_delta_m).intersect(ws) for x in x0]
+        demo = np.asarray(self.problem.subtask.prior.obj.positions_m)[task_rows]
+        boxes = [
+            task_box(x, o, delta_m=p.task_delta_m, object_margin_m=p.task_object_margin_m, workspace=ws)
+            for x, o in zip(x0, demo, strict=True)
+        ]
         self._task = TaskSearch(
             x0_m=x0,
             boxes=boxes,

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from viewil_explore.regions import cvt_centroids, grasp_box, local_box
+from viewil_explore.regions import cvt_centroids, grasp_box, local_box, task_box
 
 from view_core.errors import ConfigError, ShapeError
 from view_core.model import Box
@@ -50,6 +50,26 @@ def test_box_parameters_are_checked():
         grasp_box(np.zeros(3), np.ones(3), delta_m=-1, object_margin_m=0.07, workspace=BIG)
     with pytest.raises(ShapeError, match="hand_m"):
         grasp_box(np.zeros(2), np.ones(3), delta_m=0.05, object_margin_m=0.07, workspace=BIG)
+
+
+def test_task_box_is_the_start_cube_when_the_object_lies_inside_it():
+    x, o = np.array([0.5, 0.0, 0.8]), np.array([0.45, 0.1, 0.75])
+    b = task_box(x, o, delta_m=0.3, object_margin_m=0.05, workspace=BIG)
+    assert np.allclose(b.lower, x - 0.3) and np.allclose(b.upper, x + 0.3)
+
+
+def test_task_box_reaches_the_demonstrated_object_a_far_prior_misses():
+    # push trial 9 of the noise study at sigma 0.15 m: the prior's push end 35 cm above the table
+    x, o = np.array([0.5, 0.0, 1.1]), np.array([0.62, 0.24, 0.68])
+    cube = Box(lower=x - 0.3, upper=x + 0.3)
+    assert not cube.contains(o)
+    b = task_box(x, o, delta_m=0.3, object_margin_m=0.05, workspace=WS)
+    assert b.contains(o) and b.contains(np.array([0.62, 0.24, 0.7]))  # where the hand pushes the cup from
+    assert np.all(b.lower >= WS.lower) and np.all(b.upper <= WS.upper)
+    # it only grows where the object lies outside: along x the start's cube already covered it
+    assert np.allclose([b.lower[0], b.upper[0]], [0.2, 0.8]) and np.isclose(b.lower[2], WS.lower[2])
+    with pytest.raises(ConfigError, match="object_margin_m"):
+        task_box(x, o, delta_m=0.3, object_margin_m=-0.1, workspace=WS)
 
 
 def test_local_box_is_centred_and_cut_by_the_outer_box():

@@ -391,6 +391,28 @@ def test_without_correct_start_task_rows_start_at_the_prior():
         assert np.allclose(bounds.lower, problem.workspace.clip(ex._prior[row] - ex.params.task_delta_m))
 
 
+def test_task_boxes_reach_the_demonstrated_object_a_noisy_prior_row_misses():
+    # a box of task_delta_m around the prior's row can miss where the held object must go; each task row's box also
+    # covers the demonstration's object there +- task_object_margin_m, while the search still starts at the prior
+    world, problem = setup(task="move", noise=0.1, seed=2, object_noise=0.0)
+    reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
+    ex = view(problem, registry=reg, task_optimizer="probe", task_delta_m=0.02)
+    while ex.phase == "grasp":
+        ex.tell(world.feedback(ex.ask()))
+    g = problem.subtask.grasp_index
+    demo = problem.subtask.prior.obj.positions_m
+    margin = ex.params.task_object_margin_m
+    missed = 0
+    for row, (_, _, (bounds,), kwargs, _) in zip((g + 1, g + 2), reg.made("optimizers", "probe")[-2:], strict=True):
+        assert np.array_equal(kwargs["x0"], ex._prior[row])
+        cube = problem.workspace.intersect(Box(lower=ex._prior[row] - 0.02, upper=ex._prior[row] + 0.02))
+        missed += not cube.contains(demo[row])
+        reach = problem.workspace.intersect(Box(lower=demo[row] - margin, upper=demo[row] + margin))
+        assert np.all(bounds.lower <= reach.lower + 1e-12) and np.all(bounds.upper >= reach.upper - 1e-12)
+        assert np.all(bounds.lower <= cube.lower + 1e-12) and np.all(bounds.upper >= cube.upper - 1e-12)
+    assert missed == 2  # 0.1 m of prior noise: neither row's own cube held the demonstrated object
+
+
 def test_the_cvt_is_computed_only_when_the_search_first_explores():
     world, problem = setup(task="pick", noise=0.1, seed=0)
     # the paper's defaults: nothing to exploit after the prior replay (p_explore 1), so the first grasp ask explores
