@@ -59,7 +59,8 @@ def test_task_box_is_the_start_cube_when_the_object_lies_inside_it():
 
 
 def test_task_box_reaches_the_demonstrated_object_a_far_prior_misses():
-    # push trial 9 of the noise study at sigma 0.15 m: the prior's push end 35 cm above the table
+    # as in push trial 9 of the noise study at sigma 0.15 m: the prior's push end far above the table (made-up
+    # coordinates in this file's workspace, not that trial's)
     x, o = np.array([0.5, 0.0, 1.1]), np.array([0.62, 0.24, 0.68])
     cube = Box(lower=x - 0.3, upper=x + 0.3)
     assert not cube.contains(o)
