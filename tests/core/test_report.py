@@ -191,3 +191,61 @@ def test_one_campaign_only_and_unknown_names(db, tmp_path):
     assert data.name == "resid" and data.expected == {"main": 16, "train": 4}
     with pytest.raises(ConfigError, match="no campaign 'nope'; it holds noisy, resid"):
         write_report(db, tmp_path / "x", campaign="nope")
+
+
+ABLATION = """
+[campaign]
+name = "ablation"
+seed = 7
+trials = 2
+retries = 0
+
+[axes]
+task = ["pick"]
+noise_std_m = [0.05, 0.25]
+
+[report]
+x = "noise_std_m"
+facet = "task"
+""" + "".join(f'\n[variants.v{i}]\nexplorer = "view"\nlabel = "arm {i}"\n' for i in range(9))
+
+
+def test_more_series_than_colours_get_a_row_each(db, tmp_path):
+    from view_core.report.figures import PALETTE, draw_figures, summary_layout
+
+    path = tmp_path / "ablation.db"
+    run_campaign(
+        parse_spec(ABLATION), backend=SerialBackend(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT), db_path=path
+    )
+    (many,) = load_campaigns(path)
+    assert len({s.variant for s in many.main()}) > len(PALETTE)
+    layouts = {d.name: summary_layout(d) for d in load_campaigns(db)}
+    assert layouts == {"noisy": "lines", "resid": "bars"} and summary_layout(many) == "rows"
+    (png, pdf) = draw_figures(many, tmp_path / "out")["summary"]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and pdf.read_bytes()[:5] == b"%PDF-"
+
+
+def test_paired_differences_against_the_first_variant(db, tmp_path):
+    from view_core.report.paired import paired_differences
+
+    (noisy,) = load_campaigns(db, campaign="noisy")
+    rows = paired_differences(noisy)
+    assert [(r.variant, r.group, r.pairs) for r in rows] == [
+        ("broken", "noise_std_m=0.05", 8),
+        ("broken", "noise_std_m=0.25", 8),
+    ]
+    for r in rows:  # every "broken" trial errored: unsolved, and no rollouts to pair
+        view = [t for t in noisy.trials if t.variant == "view" and f"noise_std_m={t.cell['noise_std_m']:g}" == r.group]
+        assert r.success_pp.value == pytest.approx(-100 * sum(t.success for t in view) / len(view))
+        assert not r.rollouts.defined
+    # arms that are the same config give the same trials: every difference is exactly zero
+    path = tmp_path / "same.db"
+    run_campaign(
+        parse_spec(ABLATION), backend=SerialBackend(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT), db_path=path
+    )
+    (same,) = load_campaigns(path)
+    rows = paired_differences(same)
+    assert len(rows) == 8 * 2 and all(r.pairs == 2 for r in rows)
+    assert all((r.success_pp.lo, r.success_pp.hi, r.rollouts.lo, r.rollouts.hi) == (0, 0, 0, 0) for r in rows)
+    md = write_report(path, tmp_path / "out").markdown.read_text()
+    assert "### Against arm 0, trial by trial" in md and "| arm 8 | noise_std_m=0.25 | 2 | +0.0 pp [+0.0, +0.0] |" in md

@@ -5,6 +5,7 @@
 - ``stats``: ``wilson``, ``mean_sem``, ``summarize``, ``percent_change``, ``learning_curve``.
 - ``claims``: ``claim_rows`` / ``claims_markdown``: the paper's claims, each decided by a fixed rule, for the paper's
   VIEW arm and viewil's (``python -m view_core.report.claims DB`` prints the table).
+- ``paired``: ``paired_differences``: each variant against the spec's first on the same trials (the ablation table).
 """
 
 from __future__ import annotations

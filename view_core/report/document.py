@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from view_core.campaign.grid import TRAIN, format_value
-from view_core.report.claims import claims_table, has_paper_campaigns
+from view_core.report.claims import Interval, claims_table, has_paper_campaigns
 from view_core.report.data import CampaignData
+from view_core.report.paired import paired_differences
 from view_core.report.stats import CellSummary, percent_change
 
 __all__ = ["Block", "build_blocks", "render_markdown", "render_html"]
@@ -101,6 +102,31 @@ def _change_table(data: CampaignData) -> Block | None:
     return Block(
         "table", headers=["cell", f"rollouts: {labels[0]}", f"rollouts: {labels[1]}", "change", "success"], rows=body
     )
+
+
+def _signed(iv: Interval, unit: str = "") -> str:
+    if not iv.defined:
+        return "-"
+    return f"{iv.value:+.1f}{unit} [{iv.lo:+.1f}, {iv.hi:+.1f}]"
+
+
+def _paired_blocks(data: CampaignData) -> list[Block]:
+    """Each variant against the spec's first, trial by trial (``view_core.report.paired``)."""
+    rows = paired_differences(data)
+    if not rows:
+        return []
+    spec = data.spec
+    base = spec.variant_label(next(iter(spec.variants)))
+    body = [[r.label, r.group, str(r.pairs), _signed(r.success_pp, " pp"), _signed(r.rollouts)] for r in rows]
+    note = (
+        f"Each variant minus {base} on the same trials (same cell and trial index, so the same scene and distorted "
+        "prior): the mean per-trial difference with its normal 95% interval, pooled over every axis but the x axis."
+    )
+    return [
+        Block("h3", f"Against {base}, trial by trial"),
+        Block("p", note),
+        Block("table", headers=["variant", "cells", "pairs", "success", "rollouts"], rows=body),
+    ]
 
 
 def _grasp_table(data: CampaignData) -> Block | None:
@@ -209,6 +235,7 @@ def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Pa
     change = _change_table(data)
     if change is not None and change.rows:
         blocks += [Block("h3", "Change in rollouts"), change]
+    blocks += _paired_blocks(data)
     grasp = _grasp_table(data)
     if grasp is not None:
         blocks += [

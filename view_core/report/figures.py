@@ -2,7 +2,9 @@
 
 - ``summary``: mean rollouts per task and variant with SEM bars, and the success rate with its 95% Wilson interval
   and the >80% band shaded (the paper's Figs. 5-8). Grouped bars by the ``[report] facet`` axis; with ``[report] x``
-  (the noise study) lines against that axis instead.
+  (the noise study) lines against that axis instead. With more series than ``PALETTE`` has colours (an ablation
+  such as the departures study), lines could not be told apart: one row per series instead, a panel per facet
+  value and measure, a marker per ``x`` value.
 - ``change``: with ``[report] compare = [baseline, treatment]``, both arms' rollouts and the percentage change
   (the residual study).
 - ``learning``: best reward so far vs rollout (a rollout's reward: the mean of its per-waypoint rewards), mean +- SEM
@@ -17,7 +19,7 @@ import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import matplotlib
 import numpy as np
@@ -29,7 +31,7 @@ from view_core.errors import ConfigError
 from view_core.report.data import CampaignData
 from view_core.report.stats import CellSummary, learning_curve, percent_change
 
-__all__ = ["draw_figures", "rollout_score", "PALETTE"]
+__all__ = ["draw_figures", "rollout_score", "summary_layout", "PALETTE"]
 
 #: Okabe-Ito, readable in greyscale and by colour-blind readers
 PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
@@ -179,6 +181,70 @@ def _lines(data: CampaignData, out: Path) -> list[Path]:
     return _save(fig, out, f"{spec.name}-summary")
 
 
+def _dots(data: CampaignData, out: Path) -> list[Path]:
+    """The summary of many series: a row per series, a (rollouts, success) pair of panels per facet value."""
+    spec, rows = data.spec, data.main()
+    x_axis = spec.report.x
+    assert x_axis is not None
+    facets = _ordered([_facet(spec, s) for s in rows])
+    skip = (spec.report.facet, x_axis)
+    series = _ordered([_series(spec, s, skip=skip) for s in rows])
+    xs = sorted({float(s.cell[x_axis]) for s in rows})
+    n = len(series)
+    fig = Figure(figsize=(1.7 * 2 * len(facets) + 3.5, 0.22 * n + 1.4), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(1, 2 * len(facets), sharey=True))[0]
+    offsets = (np.arange(len(xs)) - (len(xs) - 1) / 2) * min(0.25, 0.8 / max(1, len(xs)))
+    for i, f in enumerate(facets):
+        ax_r, ax_s = axes[2 * i], axes[2 * i + 1]
+        for k, x in enumerate(xs):
+            found = {
+                _series(spec, s, skip=skip): s for s in rows if _facet(spec, s) == f and float(s.cell[x_axis]) == x
+            }
+            ys = [j + offsets[k] for j, name in enumerate(series) if name in found]
+            hit = [found[name] for name in series if name in found]
+            if not hit:
+                continue
+            style = {"color": PALETTE[k % len(PALETTE)], "marker": MARKERS[k % len(MARKERS)], "ms": 3.5, "ls": ""}
+            label = f"{x_axis} = {format_value(x)}"
+            ax_r.errorbar(
+                [s.rollouts_mean for s in hit], ys, xerr=[_nan0(s.rollouts_sem) for s in hit], label=label, **style
+            )
+            ax_s.errorbar(
+                [100 * s.rate for s in hit],
+                ys,
+                xerr=[
+                    [100 * max(0.0, s.rate - s.rate_lo) for s in hit],
+                    [100 * max(0.0, s.rate_hi - s.rate) for s in hit],
+                ],
+                label=label,
+                **style,
+            )
+        ax_r.set_title(f"{f}\nrollouts (mean ± SEM)")
+        ax_s.set_title(f"{f}\nsuccess (%), 95% Wilson")
+        ax_r.set_xlim(left=0)
+        ax_s.set_xlim(0, 105)
+        ax_s.axvspan(SUCCESS_BAND, 100, color=PALETTE[2], alpha=0.12, lw=0)
+        for ax in (ax_r, ax_s):
+            ax.grid(True, axis="x", alpha=0.3)
+    axes[0].set_yticks(range(n), series)
+    axes[0].set_ylim(n - 0.5, -0.5)  # the spec's first series on top
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncols=len(xs), frameon=False)
+    fig.suptitle(spec.report.title or f"{spec.name}: rollouts and success by {x_axis}", fontsize=9)
+    return _save(fig, out, f"{spec.name}-summary")
+
+
+def summary_layout(data: CampaignData) -> Literal["bars", "lines", "rows"]:
+    """How the summary figure is drawn: bars without ``[report] x``; against it, lines, or a row per series when
+    there are more series than ``PALETTE`` has colours.
+    """
+    spec = data.spec
+    if not spec.report.x:
+        return "bars"
+    skip = (spec.report.facet, spec.report.x)
+    many = len(_ordered([_series(spec, s, skip=skip) for s in data.main()])) > len(PALETTE)
+    return "rows" if many else "lines"
+
+
 def _change(data: CampaignData, out: Path) -> list[Path]:
     spec = data.spec
     assert spec.report.compare is not None
@@ -282,7 +348,8 @@ def draw_figures(data: CampaignData, out: str | Path) -> dict[str, list[Path]]:
         return {}
     figures: dict[str, list[Path]] = {}
     with _style():
-        figures["summary"] = _lines(data, out) if data.spec.report.x else _bars(data, out)
+        draw = {"bars": _bars, "lines": _lines, "rows": _dots}[summary_layout(data)]
+        figures["summary"] = draw(data, out)
         if data.spec.report.compare:
             figures["change"] = _change(data, out)
         learning = _learning(data, out)
