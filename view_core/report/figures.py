@@ -90,6 +90,11 @@ def _nan0(x: float) -> float:
     return 0.0 if math.isnan(x) else x
 
 
+def _rate_errors(cells: list[CellSummary]) -> list[list[float]]:
+    """[below, above]: each cell's Wilson interval around its success rate, percentage points (error-bar form)."""
+    return [[100 * max(0.0, s.rate - s.rate_lo) for s in cells], [100 * max(0.0, s.rate_hi - s.rate) for s in cells]]
+
+
 def _bars(data: CampaignData, out: Path) -> list[Path]:
     spec, rows = data.spec, data.main()
     facets = _ordered([_facet(spec, s) for s in rows])
@@ -99,7 +104,7 @@ def _bars(data: CampaignData, out: Path) -> list[Path]:
     ax_r, ax_s = fig.subplots(1, 2)
     width = 0.8 / max(1, len(series))
     for j, name in enumerate(series):
-        xs, rm, rs, sr, lo, hi = [], [], [], [], [], []
+        xs, rm, rs, sr, cells = [], [], [], [], []
         for i, f in enumerate(facets):
             hit = [s for s in rows if _facet(spec, s) == f and _series(spec, s, skip=skip) == name]
             if not hit:
@@ -109,11 +114,10 @@ def _bars(data: CampaignData, out: Path) -> list[Path]:
             rm.append(s.rollouts_mean)  # NaN (no trial ran) draws no bar
             rs.append(_nan0(s.rollouts_sem))
             sr.append(100 * s.rate)
-            lo.append(100 * max(0.0, s.rate - s.rate_lo))
-            hi.append(100 * max(0.0, s.rate_hi - s.rate))
+            cells.append(s)
         colour = PALETTE[j % len(PALETTE)]
         ax_r.bar(xs, rm, width, yerr=rs, capsize=2, color=colour, label=name, error_kw={"lw": 0.8})
-        ax_s.bar(xs, sr, width, yerr=[lo, hi], capsize=2, color=colour, label=name, error_kw={"lw": 0.8})
+        ax_s.bar(xs, sr, width, yerr=_rate_errors(cells), capsize=2, color=colour, label=name, error_kw={"lw": 0.8})
     for ax in (ax_r, ax_s):
         ax.set_xticks(range(len(facets)), facets)
         ax.set_xlabel(spec.report.facet)
@@ -163,10 +167,7 @@ def _lines(data: CampaignData, out: Path) -> list[Path]:
             ax_s.errorbar(
                 xs,
                 [100 * s.rate for s in hit],
-                yerr=[
-                    [100 * max(0.0, s.rate - s.rate_lo) for s in hit],
-                    [100 * max(0.0, s.rate_hi - s.rate) for s in hit],
-                ],
+                yerr=_rate_errors(hit),
                 label=label,
                 **style,
             )
@@ -212,10 +213,7 @@ def _dots(data: CampaignData, out: Path) -> list[Path]:
             ax_s.errorbar(
                 [100 * s.rate for s in hit],
                 ys,
-                xerr=[
-                    [100 * max(0.0, s.rate - s.rate_lo) for s in hit],
-                    [100 * max(0.0, s.rate_hi - s.rate) for s in hit],
-                ],
+                xerr=_rate_errors(hit),
                 label=label,
                 **style,
             )

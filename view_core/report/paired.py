@@ -43,7 +43,9 @@ def _key(t: TrialRow) -> tuple[str, int]:
 
 
 def paired_differences(data: CampaignData) -> list[PairedRow]:
-    """Every other variant against the first one in the spec, in spec order and then by ``x``; [] with one variant."""
+    """Every other variant against the first one in the spec, in spec order and then in the order of ``x``'s
+    values in the spec; [] with one variant.
+    """
     spec = data.spec
     variants = list(spec.variants)
     if len(variants) < 2:
@@ -54,38 +56,28 @@ def paired_differences(data: CampaignData) -> list[PairedRow]:
         if t.stage == MAIN and t.status in _RAN:
             by_variant[t.variant][_key(t)] = t
     base = by_variant.get(variants[0], {})
+    order = {json.dumps(v): i for i, v in enumerate(spec.axes.get(x, []))} if x is not None else {}
     out = []
     for variant in variants[1:]:
-        groups: dict[str, tuple[list[float], list[float]]] = {}
+        groups: dict[str, tuple[list[float], list[float]]] = {}  # x's value as JSON ("null" without x)
         for key, t in by_variant.get(variant, {}).items():
             b = base.get(key)
             if b is None:
                 continue
-            group = f"{x}={format_value(t.cell[x])}" if x is not None and x in t.cell else "all cells"
-            success, rollouts = groups.setdefault(group, ([], []))
+            success, rollouts = groups.setdefault(json.dumps(t.cell.get(x) if x else None), ([], []))
             success.append(100.0 * ((t.success or 0) - (b.success or 0)))
             if t.rollouts is not None and b.rollouts is not None:
                 rollouts.append(float(t.rollouts - b.rollouts))
-        for group in sorted(groups, key=lambda g: _order(g, x)):
-            success, rollouts = groups[group]
+        for value in sorted(groups, key=lambda v: order.get(v, len(order))):
+            success, rollouts = groups[value]
             out.append(
                 PairedRow(
                     variant=variant,
                     label=spec.variant_label(variant),
-                    group=group,
+                    group=f"{x}={format_value(json.loads(value))}" if x else "all cells",
                     pairs=len(success),
                     success_pp=mean_interval(success),
                     rollouts=mean_interval(rollouts),
                 )
             )
     return out
-
-
-def _order(group: str, x: str | None) -> tuple[float, str]:
-    """Groups by the numeric value of x where it has one, else by name."""
-    if x is not None and group.startswith(f"{x}="):
-        try:
-            return float(group.split("=", 1)[1]), group
-        except ValueError:
-            pass
-    return float("inf"), group
