@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from viewil_sim.prefix import ArmCommand
+
 __all__ = [
     "ARM_JOINTS",
     "FINGER_JOINTS",
@@ -58,6 +60,8 @@ class PandaArm:
         self._finger_force = finger_force_n
         self._finger_speed = finger_speed_mps
         self.closed = False
+        self._joints: tuple[float, ...] = READY_JOINTS
+        self._opening = FINGER_OPEN_M
 
     def reset(self) -> None:
         """Teleport to the ready pose at rest, fingers open, with matching motor targets."""
@@ -89,6 +93,7 @@ class PandaArm:
 
     def command(self, joints: Any) -> None:
         """Position targets for the seven arm joints."""
+        self._joints = tuple(float(q) for q in joints)
         self.client.setJointMotorControlArray(
             self.body,
             ARM_JOINTS,
@@ -120,6 +125,7 @@ class PandaArm:
         (fully open by default; a scripted demonstrator pre-shapes the hand to the object's width).
         """
         target = 0.0 if closed else min(opening_m, FINGER_OPEN_M)
+        self._opening = opening_m
         for j in FINGER_JOINTS:
             self.client.setJointMotorControl2(
                 self.body,
@@ -130,6 +136,15 @@ class PandaArm:
                 maxVelocity=self._finger_speed,
             )
         self.closed = closed
+
+    def commands(self) -> ArmCommand:
+        """The motor commands in force now (what a restored pybullet state does not hold)."""
+        return ArmCommand(joints_rad=self._joints, closed=self.closed, opening_m=self._opening)
+
+    def recommand(self, cmd: ArmCommand) -> None:
+        """Issue ``cmd`` again, as it was when it was read (after restoring a saved state)."""
+        self.command(cmd.joints_rad)
+        self.set_gripper(closed=cmd.closed, opening_m=cmd.opening_m)
 
     def ee_position(self) -> np.ndarray:
         """(3,) metres, the end effector (grasp target) position."""

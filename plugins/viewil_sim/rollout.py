@@ -24,6 +24,11 @@ the fingers leave it shows in the sample (docs/decisions.md#sim.settle_s). The l
 hand has held still there for ``settle_s`` (a release's settle already did), so its sample is where the cup comes
 to rest, not where it still swings in the hand (docs/decisions.md#sim.settle_last_row); the final cup state is read
 then.
+
+After each row but the last the world is snapshotted and goes on from the snapshot restored; a later plan of the same
+scene with the same first rows resumes from there instead of stepping through them again, with the same result bit
+for bit (``viewil_sim.prefix``, docs/decisions.md#sim.prefix_snapshots). Only a plan run from the state a reset left
+does either; a video (``render``) steps every row.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ import numpy as np
 from view_core.errors import ShapeError
 from view_core.model import Box, Plan, RolloutResult
 from viewil_sim.config import TIME_STEP_S
+from viewil_sim.prefix import RowsDone, prefix_keys
 from viewil_sim.stage import UPRIGHT_DEG, Stage
 
 __all__ = ["execute_plan"]
@@ -91,7 +97,35 @@ def execute_plan(
         lost = False
         here = arm.ee_position()
         carry_floor_z = -np.inf
-        for i in range(n):
+        first = resumed_steps = 0
+        keys: list[bytes] = []
+        if not render and steps0 == 0:  # a rollout from the state a reset left (every snapshot is of one)
+            viewed = np.array([view_rows is not None and i in view_rows for i in range(n)])
+            keys = prefix_keys(
+                raw,
+                plan.gripper,
+                viewed,
+                grasp_check=view_rows is not None and cfg.grasp_check_m > 0,
+                workspace=np.concatenate([workspace.lower, workspace.upper]).astype(np.float64).tobytes(),
+            )
+            hit = stage.prefixes.longest(keys)
+            if hit is not None:
+                state_id, done = hit
+                stage.prefixes.restore(state_id)
+                arm.recommand(done.command)
+                first = done.rows
+                here, carry_floor_z, lost = done.here_m.copy(), done.carry_floor_z_m, done.lost
+                ee[:first], obj[:first], holding[:first], blocked[:first] = (
+                    done.ee_m,
+                    done.object_m,
+                    done.holding,
+                    done.blocked,
+                )
+                views = list(done.views)
+                guard_stops = list(done.guard_stops)
+                drv.steps = steps0 + done.steps
+                resumed_steps = done.steps
+        for i in range(first, n):
             target = targets[i]
             if arm.closed and target[2] < carry_floor_z:
                 target = target.copy()
@@ -155,6 +189,24 @@ def execute_plan(
             lost = lost or stage.lost(state.position_m)
             if view_rows is not None and i in view_rows:
                 views.append(stage.render())
+            if i < n - 1 and keys:
+                stage.prefixes.save(
+                    keys[i],
+                    RowsDone(
+                        rows=i + 1,
+                        here_m=np.array(here, dtype=np.float64),
+                        carry_floor_z_m=float(carry_floor_z),
+                        ee_m=ee[: i + 1].copy(),
+                        object_m=obj[: i + 1].copy(),
+                        holding=holding[: i + 1].copy(),
+                        blocked=blocked[: i + 1].copy(),
+                        views=tuple(views),
+                        guard_stops=tuple(guard_stops),
+                        lost=lost,
+                        steps=drv.steps - steps0,
+                        command=arm.commands(),
+                    ),
+                )
         final = stage.cup_state()
         lost = lost or stage.lost(final.position_m)
     finally:
@@ -183,5 +235,7 @@ def execute_plan(
             "guard_stops": guard_stops,
             "final_tilt_deg": final.tilt_deg,
             "final_holding": stage.holding(final),
+            "resumed_rows": first,
+            "resumed_steps": resumed_steps,
         },
     )

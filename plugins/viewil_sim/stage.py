@@ -28,6 +28,7 @@ from viewil_sim.cup import CupSpec, CupState, read_cup
 from viewil_sim.floor import visible_tiles, write_floor
 from viewil_sim.layers import LayeredCamera
 from viewil_sim.panda import PandaArm
+from viewil_sim.prefix import PrefixCache
 from viewil_sim.renderer import FrameGrabber
 
 __all__ = ["Stage", "ObjectState", "TABLE_HEIGHT_M", "TABLE_TOP_M", "UPRIGHT_DEG"]
@@ -143,6 +144,7 @@ class Stage:
         self.driver = Driver(
             c, self.arm, every=cfg.ik_every_steps, speed_mps=cfg.speed_mps, max_segment_s=cfg.max_segment_s
         )
+        self.prefixes = PrefixCache(c)  # snapshots part-way through plans, for plans sharing first rows
         self.cup: int | None = None
         self.others: list[int] = []  # bodies of the scene's other objects, in load order
         self._shapes: dict[tuple[Any, ...], tuple[int, int]] = {}  # their shapes, kept across resets (clutter.load)
@@ -158,7 +160,7 @@ class Stage:
         (docs/decisions.md#sim.sorted_pairs).
         """
         c = self.client
-        c.setPhysicsEngineParameter(deterministicOverlappingPairs=1 if others else 0)
+        c.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         for body in reversed(self.others):
             c.removeBody(body)
         self.others = []
@@ -173,6 +175,7 @@ class Stage:
             self.layers.track_cup(self._cup_urdf, self.cup)
             self.layers.track_others(specs, self.others, self._folder, cup=self.cup_spec)
         self.driver.steps = 0
+        self.prefixes.scene((pos, float(yaw_rad), tuple(specs)), (self.cup, *self.others))
 
     def cup_state(self) -> CupState:
         assert self.cup is not None, "Stage.place() loads the cup"
@@ -223,6 +226,7 @@ class Stage:
         return self.rig.render(self.client)
 
     def close(self) -> None:
+        self.prefixes.clear()
         if self.grabber is not None:
             self.grabber.close()
         if self.layers is not None:
