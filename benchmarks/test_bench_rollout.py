@@ -3,6 +3,8 @@
 Compare ratios measured in one run (rollout vs bare physics for the same steps): the machines are shared and noisy.
 """
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -31,10 +33,13 @@ def demo_plan(world, task):
 @pytest.mark.parametrize("task", ["pick", "push", "move"])
 def test_rollout(benchmark, world, task):
     scene, plan = demo_plan(world, task)
+    repeats = itertools.count()
 
     def run():
+        # each repeat 1 um further along x, so none resumes an earlier one's snapshot (viewil_sim.prefix)
+        shift = [next(repeats) * 1e-6, 0.0, 0.0]
         world.reset(scene=scene)
-        return world.execute(plan)
+        return world.execute(Plan(positions_m=plan.positions_m + shift, gripper=plan.gripper, index=plan.index))
 
     res = benchmark(run)
     benchmark.extra_info["sim_steps"] = res.sim_steps

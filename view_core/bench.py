@@ -28,8 +28,8 @@ TASKS: tuple[TaskKind, ...] = ("pick", "push", "move")
 def run_bench(
     *, robot: str = "pybullet-panda", rollouts: int = 30, trials: int = 5, seed: int = 0
 ) -> list[dict[str, Any]]:
-    """One row per task: median rollout wall time of the demonstration's own plan, bare-physics time for the same
-    number of steps, their ratio, and the median wall time of ``trials`` learn trials at sigma = 0.15 m.
+    """One row per task: median rollout wall time of the demonstration's own plan stepped through, bare-physics time
+    for the same number of steps, their ratio, and the median wall time of ``trials`` learn trials at sigma = 0.15 m.
     """
     registry = Registry()
     world: Robot = registry.create("robots", robot)
@@ -49,10 +49,15 @@ def run_bench(
                 index=np.arange(len(demo.keyframes)),
             )
             times, steps = [], []
-            for _ in range(rollouts):
+            for k in range(rollouts):
+                # each repeat 1 um further along x: a world that resumes plans sharing first rows from a snapshot
+                # (the simulated Panda does) must step this one through
+                shifted = Plan(
+                    positions_m=plan.positions_m + [k * 1e-6, 0.0, 0.0], gripper=plan.gripper, index=plan.index
+                )
                 world.reset(seed=seed, scene=scene)
                 t0 = time.perf_counter()
-                res = world.execute(plan)
+                res = world.execute(shifted)
                 times.append(time.perf_counter() - t0)
                 steps.append(res.sim_steps)
             n_steps = int(statistics.median(steps))

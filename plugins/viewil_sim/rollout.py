@@ -25,10 +25,11 @@ hand has held still there for ``settle_s`` (a release's settle already did), so 
 to rest, not where it still swings in the hand (docs/decisions.md#sim.settle_last_row); the final cup state is read
 then.
 
-After each row but the last the world is snapshotted and goes on from the snapshot restored; a later plan of the same
-scene with the same first rows resumes from there instead of stepping through them again, with the same result bit
-for bit (``viewil_sim.prefix``, docs/decisions.md#sim.prefix_snapshots). Only a plan run from the state a reset left
-does either; a video (``render``) steps every row.
+Each row boundary but the last drops the cup's and the other objects' contact pairs. Where a plan leaves the first
+rows an earlier plan of the same scene ran, the world is snapshotted; a later plan with those first rows resumes from
+the snapshot instead of stepping through them again, with the same result bit for bit (``viewil_sim.prefix``,
+docs/decisions.md#sim.prefix_snapshots). Only a plan run from the state a reset left does either; a video
+(``render``) steps every row.
 """
 
 from __future__ import annotations
@@ -189,24 +190,26 @@ def execute_plan(
             lost = lost or stage.lost(state.position_m)
             if view_rows is not None and i in view_rows:
                 views.append(stage.render())
-            if i < n - 1 and keys:
-                stage.prefixes.save(
-                    keys[i],
-                    RowsDone(
-                        rows=i + 1,
-                        here_m=np.array(here, dtype=np.float64),
-                        carry_floor_z_m=float(carry_floor_z),
-                        ee_m=ee[: i + 1].copy(),
-                        object_m=obj[: i + 1].copy(),
-                        holding=holding[: i + 1].copy(),
-                        blocked=blocked[: i + 1].copy(),
-                        views=tuple(views),
-                        guard_stops=tuple(guard_stops),
-                        lost=lost,
-                        steps=drv.steps - steps0,
-                        command=arm.commands(),
-                    ),
-                )
+            if i < n - 1:
+                stage.prefixes.boundary()
+                if keys and stage.prefixes.wanted(keys, i):
+                    stage.prefixes.save(
+                        keys[i],
+                        RowsDone(
+                            rows=i + 1,
+                            here_m=np.array(here, dtype=np.float64),
+                            carry_floor_z_m=float(carry_floor_z),
+                            ee_m=ee[: i + 1].copy(),
+                            object_m=obj[: i + 1].copy(),
+                            holding=holding[: i + 1].copy(),
+                            blocked=blocked[: i + 1].copy(),
+                            views=tuple(views),
+                            guard_stops=tuple(guard_stops),
+                            lost=lost,
+                            steps=drv.steps - steps0,
+                            command=arm.commands(),
+                        ),
+                    )
         final = stage.cup_state()
         lost = lost or stage.lost(final.position_m)
     finally:

@@ -73,15 +73,16 @@ def assert_identical(a, b):
 def test_a_plan_sharing_its_first_rows_resumes_there_and_matches_a_fresh_world(scene, frames):
     first = move_plan()
     later = [
-        move_plan(carry=(0.47, 0.1, 0.12)),  # shares the start and the grasp
-        move_plan(carry=(0.47, 0.1, 0.12), place=(0.4, 0.18, 0.08)),  # shares the carry too
+        move_plan(carry=(0.47, 0.1, 0.12)),  # shares the start and the grasp: resumes after the start
+        move_plan(carry=(0.47, 0.1, 0.12), place=(0.4, 0.18, 0.08)),  # shares the carry too: after the grasp
         move_plan(grasp_dz=-0.06),  # a grasp pressed onto the table: shares the start only
-        move_plan(),  # the first plan again
+        move_plan(),  # the first plan again: after the grasp (where the first later plan left it)
+        move_plan(),  # and again: after every row but the last (where the one before ended)
     ]
     with PandaWorld() as cached:
         run(cached, first, scene, waypoint_frames=frames)
         resumed = [run(cached, p, scene, waypoint_frames=frames) for p in later]
-    assert [r.info["resumed_rows"] for r in resumed] == [2, 3, 1, 4]
+    assert [r.info["resumed_rows"] for r in resumed] == [1, 2, 1, 2, 4]
     assert all(0 < r.info["resumed_steps"] < r.sim_steps for r in resumed)
     for plan, got in zip(later, resumed, strict=True):
         with PandaWorld() as fresh:
@@ -98,8 +99,10 @@ def test_what_ran_in_between_does_not_change_a_resumed_rollout(world):
     run(world, move_plan(grasp_dz=0.02, carry=(0.5, -0.1, 0.2)), SCENE)
     run(world, Plan(positions_m=[[0.4, 0.1, 0.3], [0.5, 0.0, 0.07]], gripper=[0, 1], index=[0, 1]), SCENE)
     b = run(world, plan, SCENE)
-    assert b.info["resumed_rows"] == 4
+    c = run(world, plan, SCENE)
+    assert (a.info["resumed_rows"], b.info["resumed_rows"], c.info["resumed_rows"]) == (1, 2, 4)
     assert_identical(a, b)
+    assert_identical(a, c)
 
 
 def test_a_new_scene_drops_the_snapshots_and_a_rendered_rollout_neither_resumes_nor_saves(world):
@@ -119,21 +122,39 @@ def test_a_plan_run_without_a_reset_first_neither_resumes_nor_saves(world):
     kept = len(world._stage.prefixes)
     again = world.execute(move_plan())  # from where the last plan left the world, not from a reset
     assert again.info["resumed_rows"] == 0 and len(world._stage.prefixes) == kept
+    assert run(world, move_plan(), SCENE).info["resumed_rows"] == 1
     assert run(world, move_plan(), SCENE).info["resumed_rows"] == 4
 
 
-def test_the_cache_keeps_at_most_its_capacity_newest_first(world):
+def test_the_cache_keeps_at_most_its_capacity_the_last_used_last_dropped(world):
     cache: PrefixCache = world._stage.prefixes
     cache.clear()
-    old, cache.capacity = cache.capacity, 3
+    old, cache.capacity = cache.capacity, 2
+    carries = [(0.45, 0.1 - 0.05 * k, 0.15) for k in range(4)]
     try:
-        for k in range(4):
-            run(world, move_plan(carry=(0.45, 0.1 - 0.05 * k, 0.15)), SCENE)
-        assert len(cache) == 3
-        # the oldest (the first plan's carry row) was dropped; the start and the grasp, used by every plan, stay
-        assert run(world, move_plan(), SCENE).info["resumed_rows"] == 2
+        for carry in carries:
+            run(world, move_plan(carry=carry), SCENE)
+            run(world, move_plan(carry=carry), SCENE)  # saves where the first ended
+        assert len(cache) == 2
+        # every plan resumed after the grasp, so that snapshot stays; the second plan's end was dropped
+        assert run(world, move_plan(carry=carries[3]), SCENE).info["resumed_rows"] == 4
+        assert run(world, move_plan(carry=carries[1]), SCENE).info["resumed_rows"] == 2
     finally:
         cache.capacity = old
+
+
+def test_a_snapshot_is_saved_after_the_first_row_and_where_a_plan_leaves_the_rows_run_before(world):
+    cache: PrefixCache = world._stage.prefixes
+    keys = [bytes([k]) for k in range(4)]
+    cache.clear()
+    assert [cache.wanted(keys, i) for i in range(4)] == [True, False, False, False]  # nothing ran before
+    cache.clear()
+    for i in range(4):
+        cache.wanted(keys, i)
+    assert [cache.wanted(keys, i) for i in range(4)] == [False, False, False, True]  # ran before: at its end
+    other = keys[:2] + [b"x", b"y"]
+    assert [cache.wanted(other, i) for i in range(4)] == [False, True, False, False]  # leaves it after row 1
+    cache.clear()
 
 
 def test_prefix_keys_name_rows_gripper_views_and_workspace():
@@ -151,3 +172,15 @@ def test_prefix_keys_name_rows_gripper_views_and_workspace():
     seen = viewed.copy()
     seen[0] = True
     assert prefix_keys(pos, grip, seen, grasp_check=False, workspace=b"w")[0] != keys[0]
+
+
+def test_a_video_rollout_moves_as_the_same_plan_without_one(world):
+    plan = move_plan(carry=(0.44, 0.05, 0.18))
+    world._stage.prefixes.clear()
+    video = run(world, plan, SCENE, render=True)
+    with PandaWorld() as fresh:
+        run(fresh, move_plan(carry=(0.44, 0.05, 0.18)), SCENE)  # leaves a snapshot after the start
+        resumed = run(fresh, plan, SCENE)
+    assert resumed.info["resumed_rows"] == 1 and video.info["resumed_rows"] == 0
+    assert video.frames is not None
+    assert_identical(video, resumed)
