@@ -155,9 +155,10 @@ class Stage:
 
         Re-loading (rather than moving) the objects is what makes rollouts history-free: resetting poses alone
         leaves solver state behind (docs/decisions.md#sim.cup_reload); the last reset's bodies are all removed,
-        newest first, so the bodies that stay keep their order (docs/decisions.md#sim.scene_others). With others,
-        pybullet sorts its overlapping pairs: otherwise their order, and so the physics, depends on what ran before
-        (docs/decisions.md#sim.sorted_pairs).
+        newest first, so the bodies that stay keep their order (docs/decisions.md#sim.scene_others). pybullet sorts
+        its overlapping pairs: otherwise their order, and so the physics, depends on what ran before (with others,
+        or after a restored snapshot: docs/decisions.md#sim.sorted_pairs). The snapshots are kept if the scene is
+        the last one's (``prefixes``).
         """
         c = self.client
         c.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
