@@ -2,23 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "video_prior.py"
-
 
 @pytest.fixture(scope="module")
-def vp() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("video_prior", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def vp(load_benchmark) -> ModuleType:
+    return load_benchmark("video_prior")
 
 
 def test_distance_to_a_polyline_is_to_its_segments_not_its_vertices(vp):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import ModuleType
 
 import pytest
@@ -11,16 +9,10 @@ from viewil_explore.params import SplitParams
 
 from view_core.registry import Registry
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "task_row_bo.py"
-
 
 @pytest.fixture(scope="module")
-def bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("task_row_bo", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def bench(load_benchmark) -> ModuleType:
+    return load_benchmark("task_row_bo")
 
 
 def _asks(bench: ModuleType, **kw: float) -> int:
