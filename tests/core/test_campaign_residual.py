@@ -51,8 +51,8 @@ def test_train_fit_save_then_evaluate_with_and_without(tmp_path):
     db = tmp_path / "run" / "results.db"
     summary = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
     assert summary.stages["train"].done == 6 and summary.stages["main"].done == 12
-    meta = summary.residual
-    assert meta is not None and meta["plugin"] == "fake" and meta["used"] == meta["solved"] >= 1
+    (meta,) = summary.residuals
+    assert meta["plugin"] == "fake" and meta["used"] == meta["solved"] >= 1
     assert meta["pairs"] == 3 * meta["used"]  # four waypoints per fake trial, the start left out
     with ResultStore(db) as store:
         (art,) = store.artifacts(1)
@@ -80,7 +80,7 @@ def test_resuming_reuses_the_saved_residual(tmp_path):
     mtime = (tmp_path / art.path).stat().st_mtime_ns
     again = run_campaign(parse_spec(SPEC), backend=backend(), db_path=db, registry=fake_registry())
     assert again.skipped == first.done and again.done == 0
-    assert again.residual == first.residual
+    assert again.residuals == first.residuals
     assert (tmp_path / art.path).stat().st_mtime_ns == mtime
     assert any("reused" in n for n in again.notes)
 
@@ -220,3 +220,65 @@ def test_a_model_file_carrying_code_is_refused_and_nothing_runs(tmp_path):
     with pytest.raises(CampaignError, match="evil.model: the residual model cannot be loaded by 'mlp'"):
         check_model_loads(model, "mlp", registry)
     assert not marker.exists()
+
+
+FITS = SPEC.replace('train_variant = "view"', 'train_variant = "view"\nfits = 2')
+
+
+def test_each_fit_trains_on_its_own_trials_and_evaluates_every_other_trial(tmp_path):
+    db = tmp_path / "run" / "results.db"
+    summary = run_campaign(parse_spec(FITS), backend=backend(), db_path=db, registry=fake_registry())
+    assert summary.stages["train"].done == 12 and summary.stages["main"].done == 12
+    assert [m["fit_index"] for m in summary.residuals] == [0, 1]
+    assert summary.residuals[0]["seed"] != summary.residuals[1]["seed"]
+    assert summary.residuals[0]["trained_on"] != summary.residuals[1]["trained_on"]
+    with ResultStore(db) as store:
+        arts = {a.name: a for a in store.artifacts(1)}
+        train = store.trials(1, stage="train")
+        main = store.trials(1, stage="main")
+    assert sorted(arts) == ["residual", "residual-1"]
+    # the fits take turns over the training indices, and each cycles over both tasks
+    for fit in (0, 1):
+        tasks = [t.task for t in sorted(train, key=lambda t: t.trial_index) if t.trial_index % 2 == fit]
+        assert tasks == ["pick", "push"] * 3
+    # evaluation trial i uses fit i % 2; the arm without the residual is untouched
+    for t in main:
+        path = json.loads(t.config_json).get("residual_path")
+        if t.variant == "view-residual":
+            assert path == arts["residual" if t.trial_index % 2 == 0 else "residual-1"].path
+        else:
+            assert path is None
+
+
+def test_one_fit_keeps_the_stored_form_and_the_trials_of_a_spec_without_fits():
+    from view_core.campaign import expand, expand_training
+
+    plain, one = (
+        parse_spec(SPEC),
+        parse_spec(SPEC.replace('train_variant = "view"', 'train_variant = "view"\nfits = 1')),
+    )
+    assert one.to_json() == plain.to_json() and one.digest() == plain.digest()
+    assert [(t.key, t.seed) for t in expand_training(one)] == [(t.key, t.seed) for t in expand_training(plain)]
+    assert expand(one, residual_path="r.model") == expand(plain, residual_path="r.model")
+    two = parse_spec(FITS)
+    assert two.digest() != plain.digest() and len(expand_training(two)) == 12
+    # the first fit's trials are a one-fit study's first trials, seeds and all
+    first = {t.key: t.seed for t in expand_training(plain)}
+    assert all(first.get(t.key, t.seed) == t.seed for t in expand_training(two))
+
+
+def test_a_fit_count_that_does_not_match_the_models_given_is_refused():
+    from view_core.campaign import expand
+    from view_core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="residual.fits: 2 fits, but 3 models were given"):
+        expand(parse_spec(FITS), residual_path=["a", "b", "c"])
+
+
+def test_resuming_a_multi_fit_study_reuses_every_fit(tmp_path):
+    db = tmp_path / "results.db"
+    first = run_campaign(parse_spec(FITS), backend=backend(), db_path=db, registry=fake_registry())
+    again = run_campaign(parse_spec(FITS), backend=backend(), db_path=db, registry=fake_registry())
+    assert again.done == 0 and again.residuals == first.residuals
+    assert sum("reused" in n for n in again.notes) == 2
+    assert any(n.startswith("residual model 1 ") for n in again.notes)

@@ -249,3 +249,24 @@ def test_paired_differences_against_the_first_variant(db, tmp_path):
     assert all((r.success_pp.lo, r.success_pp.hi, r.rollouts.lo, r.rollouts.hi) == (0, 0, 0, 0) for r in rows)
     md = write_report(path, tmp_path / "out").markdown.read_text()
     assert "### Against arm 0, trial by trial" in md and "| arm 8 | noise_std_m=0.25 | 2 | +0.0 pp [+0.0, +0.0] |" in md
+
+
+def test_a_study_with_several_residual_fits_reports_each_fit(tmp_path):
+    text = RESIDUAL.replace('train_variant = "view"', 'train_variant = "view"\nfits = 2')
+    db = tmp_path / "r.db"
+    run_campaign(
+        parse_spec(text),
+        backend=SerialBackend(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT),
+        db_path=db,
+        registry=fake_registry(),
+    )
+    (data,) = load_campaigns(db)
+    md = render_markdown(build_blocks([data], {}, db_path=db, out=tmp_path))
+    section = md.split("### Residual fits", 1)[1].split("###", 1)[0]
+    table = [line for line in section.splitlines() if line.startswith("| ") and "---" not in line]
+    header, *fits = table
+    assert "solved / training trials" in header and "rollouts: VIEW + residual" in header and "vs VIEW" in header
+    assert [row.split("|")[1].strip() for row in fits] == ["0", "1"]
+    # each fit was used by the evaluation trials of every other index: 2 of 4 per task, 2 tasks
+    assert all(row.split("|")[6].strip() == "4" for row in fits)
+    assert all(row.split("|")[8].strip().endswith("%") for row in fits)

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -15,6 +16,7 @@ from view_core.report import claims_markdown, load_campaigns
 from view_core.report.claims import (
     CLAIMS,
     HEADERS,
+    bootstrap_mean,
     bootstrap_percent_change,
     claim_rows,
     main,
@@ -109,6 +111,31 @@ def test_bootstrap_is_seeded_and_brackets_the_estimate():
     c = bootstrap_percent_change([10, 10], [5, 5])  # no spread: the interval collapses onto the estimate
     assert (c.value, c.lo, c.hi) == (-50.0, -50.0, -50.0)
     assert not bootstrap_percent_change([], [1]).defined
+
+
+def test_a_bootstrap_by_group_holds_the_spread_between_groups():
+    rng = np.random.default_rng(2)
+    base = rng.poisson(20, 50).tolist()
+    # five residual fits, 10 trials each: two fits save a lot, three little; within a fit trials agree closely
+    means = [8, 9, 17, 18, 19]
+    treat = [float(m + rng.integers(-1, 2)) for m in means for _ in range(10)]
+    groups = [f"fit{k}" for k in range(5) for _ in range(10)]
+    flat = bootstrap_percent_change(base, treat)
+    grouped = bootstrap_percent_change(base, treat, treatment_groups=groups)
+    assert grouped.value == flat.value
+    assert grouped.hi - grouped.lo > 1.5 * (flat.hi - flat.lo)  # trials treated as independent understate it
+    assert grouped.lo < grouped.value < grouped.hi
+    same = bootstrap_percent_change(base, treat, treatment_groups=groups)
+    assert (same.lo, same.hi) == (grouped.lo, grouped.hi)
+    # one label is no grouping: the plain bootstrap, bit for bit
+    one = bootstrap_percent_change(base, treat, treatment_groups=["fit0"] * 50)
+    assert (one.value, one.lo, one.hi) == (flat.value, flat.lo, flat.hi)
+    with pytest.raises(ValueError, match="treatment_groups: expected 50 labels, got 3"):
+        bootstrap_percent_change(base, treat, treatment_groups=["a", "b", "c"])
+    level = bootstrap_mean(treat, groups)
+    assert level.value == pytest.approx(np.mean(treat)) and level.hi - level.lo > 2 * 1.96 * (
+        np.std(treat, ddof=1) / np.sqrt(50)
+    )
 
 
 # noise claims ---------------------------------------------------------------------------------------------------------
@@ -233,8 +260,23 @@ def residual(without: int = 20, with_residual: int = 8, name: str = "residual", 
     )
 
 
+def fitted(camp: Camp, fits: int) -> Camp:
+    """The campaign with its residual variant's trials spread over ``fits`` models, trial i on model i % fits."""
+    out, i = [], 0
+    for t in camp.trials:
+        if t.variant.endswith("-residual"):
+            path = f"residual/sha256-{i % fits}.model"
+            t = dataclasses.replace(t, trial_index=i, config_json=json.dumps({"residual_path": path}))
+            i += 1
+        out.append(t)
+    return Camp(camp.name, out)
+
+
 def test_residual_saves_more_than_40_percent():
     assert result([residual(20, 8)], 8) == ("reproduced", "not measured")  # -60%
+    assert claim_rows([residual(20, 8)])[8].arms[0].note == "one residual fit"
+    many = claim_rows([fitted(residual(20, 8), 5)])[8].arms[0]
+    assert many.verdict == "reproduced" and many.note == "5 residual fits, resampled by fit"
     assert result([residual(20, 15)], 8)[0] == "not reproduced"  # -25%
     text = claim_rows([residual(20, 10)])[8].arms[0].text
     assert text.startswith("-50.0% [") and "(10.0 vs 20.0 rollouts)" in text

@@ -24,7 +24,7 @@ import json
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 from view_core.campaign.grid import MAIN, TRAIN, PlannedTrial, count_trials, format_value, iter_training, iter_trials
 from view_core.campaign.meta import run_metadata
-from view_core.campaign.residual import ResidualModel, check_model_loads, fit_residual
+from view_core.campaign.residual import ResidualModel, check_model_loads, fit_residuals
 from view_core.campaign.rows import CampaignRow, RunStatus
 from view_core.campaign.runner import Backend, Batch, RetryPolicy
 from view_core.campaign.spec import CampaignSpec
@@ -100,7 +100,7 @@ class RunSummary:
     workers: int
     wall_s: float
     stages: dict[str, ProgressState] = field(default_factory=dict)
-    residual: dict[str, Any] | None = None
+    residuals: list[dict[str, Any]] = field(default_factory=list)  # each residual fit's training metadata
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -447,12 +447,13 @@ def _signals_stop_the_run() -> Iterator[None]:
 
 
 def _residual_trials(
-    spec: CampaignSpec, model: ResidualModel
+    spec: CampaignSpec, models: Sequence[ResidualModel]
 ) -> tuple[Callable[[], Iterator[PlannedTrial]], dict[str, PlannedTrial], dict[str, bytes]]:
-    """The evaluation trials as stored (the model by its run-folder name, streamed), as run where the model is used
-    (its path here, by key), and the model's bytes.
+    """The evaluation trials as stored (each model by its run-folder name, streamed), as run where a model is used
+    (its path here, by key), and the models' bytes.
     """
-    local = str(model.path)
+    names = [m.name for m in models]
+    local = {m.name: str(m.path) for m in models}
     run_as = {
         t.key: PlannedTrial(
             key=t.key,
@@ -461,12 +462,13 @@ def _residual_trials(
             cell=t.cell,
             index=t.index,
             seed=t.seed,
-            config=t.config.model_copy(update={"residual_path": local}),
+            config=t.config.model_copy(update={"residual_path": local[t.config.residual_path]}),
         )
-        for t in iter_trials(spec, residual_path=model.name)
+        for t in iter_trials(spec, residual_path=names)
         if t.config.residual_path is not None
     }
-    return (lambda: iter_trials(spec, residual_path=model.name)), run_as, {local: model.path.read_bytes()}
+    files = {str(m.path): m.path.read_bytes() for m in models}
+    return (lambda: iter_trials(spec, residual_path=names)), run_as, files
 
 
 def run_campaign(
@@ -549,12 +551,13 @@ def run_campaign(
                     summary.stages[MAIN] = _run_stage(MAIN, lambda: iter_trials(spec), **common)
                 else:
                     summary.stages[TRAIN] = _run_stage(TRAIN, lambda: iter_training(spec), **common)
-                    model = fit_residual(spec, store, campaign_id, run_dir, registry)
-                    if model.note:
-                        note(model.note)
-                    check_model_loads(model, spec.residual.plugin, registry)
-                    summary.residual = model.meta
-                    trials, run_as, artifacts = _residual_trials(spec, model)
+                    models = fit_residuals(spec, store, campaign_id, run_dir, registry)
+                    for model in models:
+                        if model.note:
+                            note(model.note)
+                        check_model_loads(model, spec.residual.plugin, registry)
+                    summary.residuals = [m.meta for m in models]
+                    trials, run_as, artifacts = _residual_trials(spec, models)
                     summary.stages[MAIN] = _run_stage(MAIN, trials, **common, run_as=run_as, artifacts=artifacts)
             status = "finished"
         except RunInterrupted as exc:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,12 +33,13 @@ __all__ = [
     "iter_trials",
     "expand_training",
     "iter_training",
+    "training_fit",
     "count_trials",
 ]
 
 MAIN = "main"
 TRAIN = "train"
-#: configs kept while streaming, one per (variant, cell): the same object for every trial index of that cell
+#: configs kept while streaming, one per (variant, cell, residual fit): the same object for every trial index there
 _CONFIG_CACHE = 4096
 
 
@@ -154,56 +155,78 @@ def _check_size(spec: CampaignSpec) -> None:
         )
 
 
-def _residual_fields(spec: CampaignSpec, residual_path: str | None) -> dict[str, Any] | None:
-    """What a ``use_residual`` variant's config gets; ConfigError when it needs a model and none was given."""
+def _residual_fields(spec: CampaignSpec, residual_path: str | Sequence[str] | None) -> list[dict[str, Any]] | None:
+    """What a ``use_residual`` variant's config gets, one per fit; ConfigError when it needs models and none, or not
+    one per fit, were given.
+    """
     users = [v for v in spec.variants if spec.uses_residual(v)]
     if not users:
         return None
-    if residual_path is None or spec.residual is None:
+    paths = [residual_path] if isinstance(residual_path, str) else list(residual_path or ())
+    if not paths or spec.residual is None:
         raise ConfigError(
             f"{spec.source}: variants.{users[0]}: uses the trained residual but none was given "
             "(run the training stage first)",
             source=spec.source,
             key=f"variants.{users[0]}.use_residual",
         )
-    return {"residual": spec.residual.plugin, "residual_path": residual_path}
+    if len(paths) not in (1, spec.residual.fits):
+        raise ConfigError(
+            f"{spec.source}: residual.fits: {spec.residual.fits} fits, but {len(paths)} models were given",
+            source=spec.source,
+            key="residual.fits",
+        )
+    return [{"residual": spec.residual.plugin, "residual_path": path} for path in paths]
 
 
-def iter_trials(spec: CampaignSpec, *, residual_path: str | None = None) -> Iterator[PlannedTrial]:
+def iter_trials(spec: CampaignSpec, *, residual_path: str | Sequence[str] | None = None) -> Iterator[PlannedTrial]:
     """The evaluation trials, one at a time, in ``expand``'s order: memory does not grow with the grid.
 
     Checked when called, before any trial is built: the count is within ``[limits] total_trials``, and variants
-    with ``use_residual`` have ``residual_path`` (the model the training stage saved).
+    with ``use_residual`` have ``residual_path``: the model the training stage saved, or one per fit (trial index
+    i of such a variant gets fit i % ``residual.fits``).
     """
     _check_size(spec)
     return _stream(spec, _residual_fields(spec, residual_path))
 
 
-def _stream(spec: CampaignSpec, residual: dict[str, Any] | None) -> Iterator[PlannedTrial]:
-    configs: dict[tuple[str, int], LearnConfig] = {}  # one config per (variant, cell), up to _CONFIG_CACHE of them
+def _stream(spec: CampaignSpec, residual: list[dict[str, Any]] | None) -> Iterator[PlannedTrial]:
+    # one config per (variant, cell, fit), up to _CONFIG_CACHE of them
+    configs: dict[tuple[str, int, int], LearnConfig] = {}
     for index in range(spec.campaign.trials):
         for number, cell in enumerate(iter_cells(spec)):
             for variant in spec.variants:
                 fields = spec.config_dict(variant, cell)
+                fit = 0
                 if spec.uses_residual(variant) and residual is not None:
-                    fields.update(residual)
-                trial = _planned(spec, MAIN, variant, cell, index, fields, configs.get((variant, number)))
+                    fit = index % len(residual)
+                    fields.update(residual[fit])
+                trial = _planned(spec, MAIN, variant, cell, index, fields, configs.get((variant, number, fit)))
                 if len(configs) < _CONFIG_CACHE:
-                    configs.setdefault((variant, number), trial.config)
+                    configs.setdefault((variant, number, fit), trial.config)
                 yield trial
 
 
-def expand(spec: CampaignSpec, *, residual_path: str | None = None) -> list[PlannedTrial]:
+def expand(spec: CampaignSpec, *, residual_path: str | Sequence[str] | None = None) -> list[PlannedTrial]:
     """The evaluation trials, index-major (every cell gets its first trials before any gets its last).
 
-    Variants with ``use_residual`` need ``residual_path``: the model the training stage saved. A list of
-    ``iter_trials``; a grid past ``[limits] total_trials`` is refused by its count before any trial is built.
+    Variants with ``use_residual`` need ``residual_path``: the model the training stage saved, or one per fit. A
+    list of ``iter_trials``; a grid past ``[limits] total_trials`` is refused by its count before any trial is built.
     """
     return list(iter_trials(spec, residual_path=residual_path))
 
 
+def training_fit(spec: CampaignSpec, index: int) -> int:
+    """The residual fit a training trial (by its index) belongs to: the fits take turns, so growing
+    ``train_trials`` keeps every stored trial in its fit.
+    """
+    return index % (spec.residual.fits if spec.residual is not None else 1)
+
+
 def iter_training(spec: CampaignSpec) -> Iterator[PlannedTrial]:
-    """The residual study's training trials, one at a time: ``train_trials`` in total, cycling over the cells."""
+    """The residual study's training trials, one at a time: ``train_trials`` per fit, each fit cycling over the
+    cells (trial index i belongs to fit ``training_fit(spec, i)``).
+    """
     _check_size(spec)
     return _stream_training(spec)
 
@@ -211,19 +234,19 @@ def iter_training(spec: CampaignSpec) -> Iterator[PlannedTrial]:
 def _stream_training(spec: CampaignSpec) -> Iterator[PlannedTrial]:
     if spec.residual is None:
         return
-    n = spec.n_cells()
+    n, fits = spec.n_cells(), spec.residual.fits
     variant = spec.residual.train_variant
-    for index in range(spec.residual.train_trials):
-        cell = cell_at(spec, index % n)
+    for index in range(spec.residual.train_trials * fits):
+        cell = cell_at(spec, (index // fits) % n)
         yield _planned(spec, TRAIN, variant, cell, index, spec.config_dict(variant, cell))
 
 
 def expand_training(spec: CampaignSpec) -> list[PlannedTrial]:
-    """The residual study's training trials: ``train_trials`` in total, cycling over the grid's cells."""
+    """The residual study's training trials: ``train_trials`` per fit, each fit cycling over the grid's cells."""
     return list(iter_training(spec))
 
 
 def count_trials(spec: CampaignSpec) -> dict[str, int]:
     """How many trials each stage has, counted from the spec's sizes: nothing is built, whatever the grid's size."""
     main = spec.campaign.trials * spec.n_cells() * len(spec.variants)
-    return {TRAIN: spec.residual.train_trials if spec.residual else 0, MAIN: main}
+    return {TRAIN: spec.residual.train_trials * spec.residual.fits if spec.residual else 0, MAIN: main}

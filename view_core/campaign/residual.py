@@ -6,7 +6,11 @@ previously solved tasks. Here: every training trial that succeeded, its compress
 solution holds at the start (an approach point the explorer skipped and never searched). A trial whose
 solution has a different number of rows than its prior (a multi-object split) is left out and counted.
 
-The model is an artifact named by its content: ``residual/sha256-<hex>.model`` under the run folder, recorded in the
+A study with ``residual.fits`` = K fits K residuals, each on its own ``train_trials`` training trials (the fits take
+turns over the training indices: ``grid.training_fit``) with its own seed, and evaluation trial i uses fit i % K: one
+fit is one draw of the training set, and the study's interval then holds the spread between draws.
+
+Each model is an artifact named by its content: ``residual/sha256-<hex>.model`` under the run folder, recorded in the
 ``artifacts`` table by that sha256 and never replaced. Evaluation configs name it by that relative path (never an
 absolute one), so a run folder moved or copied to another machine resumes with the same configs. Once a campaign has
 a model it is reused, as long as its file is intact: a resumed, retried (``--retry-failed``) or extended campaign
@@ -27,14 +31,22 @@ from typing import Any
 
 import numpy as np
 
-from view_core.campaign.grid import MAIN, TRAIN, trial_seed
+from view_core.campaign.grid import MAIN, TRAIN, training_fit, trial_seed
 from view_core.campaign.rows import ArtifactRow, TrialRow
 from view_core.campaign.spec import CampaignSpec
 from view_core.campaign.store import ResultStore
 from view_core.interfaces import Residual
 from view_core.registry import Registry
 
-__all__ = ["training_pairs", "fit_residual", "check_model_loads", "model_name", "ResidualModel", "ARTIFACT_NAME"]
+__all__ = [
+    "training_pairs",
+    "fit_residuals",
+    "check_model_loads",
+    "model_name",
+    "artifact_name",
+    "ResidualModel",
+    "ARTIFACT_NAME",
+]
 
 ARTIFACT_NAME = "residual"
 MODEL_DIR = "residual"
@@ -107,32 +119,67 @@ def _intact(run_dir: Path, known: ArtifactRow) -> Path | None:
     return path if path.is_file() and _file_sha256(path) == known.sha256 else None
 
 
-def fit_residual(
+def artifact_name(fit: int) -> str:
+    """The ``artifacts`` name of fit ``fit``'s model: ``residual`` for the first (a one-fit study's only one),
+    ``residual-<k>`` for the others.
+    """
+    return ARTIFACT_NAME if fit == 0 else f"{ARTIFACT_NAME}-{fit}"
+
+
+def fit_residuals(
     spec: CampaignSpec, store: ResultStore, campaign_id: int, run_dir: Path, registry: Registry
-) -> ResidualModel:
-    """The campaign's residual: the stored model when its file is intact, else fitted, saved and recorded."""
+) -> list[ResidualModel]:
+    """The campaign's residuals, one per ``residual.fits``: each the stored model when its file is intact, else
+    fitted on its own training trials (``training_fit``), saved and recorded.
+    """
     from view_core.campaign.runner import CampaignError
 
     if spec.residual is None:
         raise CampaignError(f"{spec.source}: the campaign has no [residual] table")
-    known = store.artifact(campaign_id, ARTIFACT_NAME)
+    rows = store.trials(campaign_id, stage=TRAIN)
+    by_fit: dict[int, list[TrialRow]] = {}
+    for row in rows:
+        by_fit.setdefault(training_fit(spec, row.trial_index), []).append(row)
+    return [
+        _fit_one(spec, store, campaign_id, run_dir, registry, fit, by_fit.get(fit, []))
+        for fit in range(spec.residual.fits)
+    ]
+
+
+def _fit_one(
+    spec: CampaignSpec,
+    store: ResultStore,
+    campaign_id: int,
+    run_dir: Path,
+    registry: Registry,
+    fit: int,
+    rows: list[TrialRow],
+) -> ResidualModel:
+    from view_core.campaign.runner import CampaignError
+
+    assert spec.residual is not None
+    name_in_store = artifact_name(fit)
+    which = "" if spec.residual.fits == 1 else f" {fit}"
+    of_fit = "" if spec.residual.fits == 1 else f" of residual fit {fit}"
+    known = store.artifact(campaign_id, name_in_store)
     if known is not None:
         path = _intact(run_dir, known)
         if path is not None:
             reused = (
-                f"residual model {known.sha256[:12]} reused (fitted on {known.meta.get('used', '?')} solved training "
-                "trials; trials stored since are not in it)"
+                f"residual model{which} {known.sha256[:12]} reused (fitted on {known.meta.get('used', '?')} solved "
+                "training trials; trials stored since are not in it)"
             )
             return ResidualModel(name=known.path, path=path, sha256=known.sha256, meta=known.meta, note=reused)
-    rows = store.trials(campaign_id, stage=TRAIN)
     priors, solved, counts = training_pairs(rows)
     if priors.shape[0] == 0:
         raise CampaignError(
-            f"campaign {spec.name!r}: none of the {counts['trials']} training trials was solved "
+            f"campaign {spec.name!r}: none of the {counts['trials']} training trials{of_fit} was solved "
             f"({counts['mismatched_rows']} had a solution whose rows differ from the prior): nothing to train on"
         )
     used = sorted(r.key for r in rows if r.status == "done" and r.success)
-    seed = trial_seed(spec.campaign.seed, f"residual|{spec.residual.seed}")
+    # the first fit keeps the seed a one-fit study always had
+    seed_key = f"residual|{spec.residual.seed}" + ("" if fit == 0 else f"|fit{fit}")
+    seed = trial_seed(spec.campaign.seed, seed_key)
     model: Residual = registry.create("residuals", spec.residual.plugin, seed=seed, **spec.residual.params)
     stats = model.fit(priors, solved)
     folder = run_dir / MODEL_DIR
@@ -152,20 +199,25 @@ def fit_residual(
         "prior_error_m": float(np.mean(np.linalg.norm(solved - priors, axis=1))),
         "stats": _jsonable(stats),
     }
+    if spec.residual.fits > 1:
+        meta["fit_index"] = fit
     note: str | None = None
     if known is not None and known.sha256 != sha:
         users = [t.key for t in store.trials(campaign_id, stage=MAIN) if known.sha256 in t.config_json]
         if users:
             raise CampaignError(
-                f"{run_dir / known.path}: the residual model (sha256 {known.sha256[:12]}) that {len(users)} stored "
-                "evaluation trials used is missing or altered, and fitting again gives another model; restore the "
-                "file from the original run folder, or start a new campaign (another [campaign] name or --db)"
+                f"{run_dir / known.path}: the residual model{which} (sha256 {known.sha256[:12]}) that {len(users)} "
+                "stored evaluation trials used is missing or altered, and fitting again gives another model; restore "
+                "the file from the original run folder, or start a new campaign (another [campaign] name or --db)"
             )
-        note = f"residual model {known.sha256[:12]} was missing or altered and unused: fitted {sha[:12]} in its place"
+        note = (
+            f"residual model{which} {known.sha256[:12]} was missing or altered and unused: fitted {sha[:12]} in its "
+            "place"
+        )
     elif known is not None:
-        note = f"residual model {sha[:12]} was missing or altered: fitted again, identical"
-    store.put_artifact(campaign_id, ARTIFACT_NAME, name, sha, meta)
-    stored = store.artifact(campaign_id, ARTIFACT_NAME)
+        note = f"residual model{which} {sha[:12]} was missing or altered: fitted again, identical"
+    store.put_artifact(campaign_id, name_in_store, name, sha, meta)
+    stored = store.artifact(campaign_id, name_in_store)
     return ResidualModel(name=name, path=run_dir / name, sha256=sha, meta=stored.meta if stored else meta, note=note)
 
 

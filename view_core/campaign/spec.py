@@ -36,6 +36,7 @@ Format (every table but ``[campaign]`` and ``[variants]`` is optional)::
     plugin = "mlp"
     train_trials = 50
     train_variant = "view"
+    fits = 1                  # independent residuals, each on its own train_trials; trial i uses fit i % fits
     # and variants that set ``use_residual = true`` (reserved) are evaluated with the trained model
 
     [report]
@@ -103,6 +104,8 @@ MAX_SEED = 2**63 - 1
 MAX_TRIALS_PER_CELL = 1_000_000
 MAX_TOTAL_TRIALS = 100_000_000
 MAX_TIMEOUT_S = 30 * 86_400.0
+#: the most independent residual fits a study may ask for
+MAX_FITS = 100
 MAX_RETRIES = 100
 #: the largest spec file read
 MAX_SPEC_BYTES = 16 * 2**20
@@ -161,6 +164,13 @@ class ResidualStage(_Strict):
     train_variant: str = Field(min_length=1, max_length=MAX_SLUG_CHARS)
     seed: int = Field(
         0, ge=0, le=MAX_SEED, description="the residual's own training seed (mixed with the campaign seed)"
+    )
+    fits: int = Field(
+        1,
+        ge=1,
+        le=MAX_FITS,
+        description="independent residuals, each fitted on its own train_trials training trials; evaluation trial "
+        "i uses fit i % fits (so the study's interval holds the fit-to-fit spread)",
     )
 
 
@@ -245,14 +255,23 @@ class CampaignSpec(_Strict):
             raise ConfigError(f"{self.source}: {problems[0][1]}", source=self.source, key="trials")
         return copy
 
+    def _unset(self) -> dict[str, Any]:
+        """What a spec leaves out of its stored form at the default: ``residual.fits`` = 1 (older specs keep their
+        stored form and digest).
+        """
+        return {"residual": {"fits"}} if self.residual is not None and self.residual.fits == 1 else {}
+
     def to_json(self) -> dict[str, Any]:
         """The spec as stored; ``limits`` only where the spec sets one (older specs keep their stored form)."""
-        return self.model_dump(mode="json", exclude=None if self.limits != SpecLimits() else {"limits"})
+        exclude: dict[str, Any] = self._unset()
+        if self.limits == SpecLimits():
+            exclude["limits"] = True
+        return self.model_dump(mode="json", exclude=exclude or None)
 
     def digest(self) -> str:
         """A stable short hash of what the spec asks for (``[limits]`` left out: it changes no result)."""
-        blob = json.dumps(self.model_dump(mode="json", exclude={"limits"}), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        blob = json.dumps(self.model_dump(mode="json", exclude={**self._unset(), "limits": True}), sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def _short(value: Any, limit: int = 80) -> str:
@@ -354,7 +373,7 @@ def _size_problems(spec: CampaignSpec) -> list[tuple[str, str]]:
             )
         )
     cells, variants = spec.n_cells(), len(spec.variants)
-    train = spec.residual.train_trials if spec.residual is not None else 0
+    train = spec.residual.train_trials * spec.residual.fits if spec.residual is not None else 0
     total = meta.trials * cells * variants + train
     if total > lim.total_trials:
         what = (

@@ -12,6 +12,7 @@ when its campaign or variant is absent (or has too few trials for an interval).
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
@@ -33,6 +34,7 @@ __all__ = [
     "Claim",
     "ClaimRow",
     "Interval",
+    "bootstrap_mean",
     "bootstrap_percent_change",
     "claim_rows",
     "claims_markdown",
@@ -105,25 +107,61 @@ def mean_interval(values: Sequence[float], z: float = Z95) -> Interval:
     return NAN if math.isnan(s) else Interval(value=m, lo=m - z * s, hi=m + z * s)
 
 
+def _resample_means(
+    values: np.ndarray, groups: np.ndarray | None, resamples: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(resamples,) bootstrap means of ``values``: drawn with replacement, or with ``groups`` (one label per value,
+    two labels or more) in two stages: the groups with replacement, then each drawn group's values within it.
+    """
+    if groups is None or np.unique(groups).size < 2:
+        return values[rng.integers(0, values.size, size=(resamples, values.size))].mean(axis=1)
+    members = [values[groups == g] for g in np.unique(groups)]
+    out = np.empty(resamples)
+    for r in range(resamples):
+        drawn = [members[i] for i in rng.integers(0, len(members), size=len(members))]
+        out[r] = np.concatenate([m[rng.integers(0, m.size, size=m.size)] for m in drawn]).mean()
+    return out
+
+
 def bootstrap_percent_change(
-    baseline: Sequence[float], treatment: Sequence[float], *, resamples: int = 2000, seed: int = 0
+    baseline: Sequence[float],
+    treatment: Sequence[float],
+    *,
+    treatment_groups: Sequence[str] | None = None,
+    resamples: int = 2000,
+    seed: int = 0,
 ) -> Interval:
     """Percent change of the mean (treatment vs baseline) with a percentile-bootstrap 95% interval.
 
     Each resample draws both groups' values with replacement, within their group, from ``default_rng(seed)``:
-    the same inputs give the same interval, bit for bit.
+    the same inputs give the same interval, bit for bit. ``treatment_groups`` labels each treatment value with what
+    it shares with others (a residual study's fit): with two labels or more the treatment is resampled by label
+    first, so the interval holds the spread between them.
     """
     b, t = np.asarray(baseline, dtype=np.float64), np.asarray(treatment, dtype=np.float64)
     if b.size == 0 or t.size == 0:
         return NAN
+    groups = None if treatment_groups is None else np.asarray(treatment_groups)
+    if groups is not None and groups.shape != t.shape:
+        raise ValueError(f"treatment_groups: expected {t.size} labels, got {groups.size}")
     value = percent_change(float(b.mean()), float(t.mean()))
     rng = np.random.default_rng(seed)
-    mb = b[rng.integers(0, b.size, size=(resamples, b.size))].mean(axis=1)
-    mt = t[rng.integers(0, t.size, size=(resamples, t.size))].mean(axis=1)
+    mb = _resample_means(b, None, resamples, rng)
+    mt = _resample_means(t, groups, resamples, rng)
     with np.errstate(divide="ignore", invalid="ignore"):
         changes = 100.0 * (mt - mb) / mb
     lo, hi = np.percentile(changes, [2.5, 97.5])
     return Interval(value=value, lo=float(lo), hi=float(hi))
+
+
+def bootstrap_mean(values: Sequence[float], groups: Sequence[str], *, resamples: int = 2000, seed: int = 0) -> Interval:
+    """The mean with a percentile-bootstrap 95% interval, resampled by ``groups`` first (``_resample_means``)."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size < 2:
+        return NAN
+    means = _resample_means(v, np.asarray(groups), resamples, np.random.default_rng(seed))
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return Interval(value=float(v.mean()), lo=float(lo), hi=float(hi))
 
 
 # data -----------------------------------------------------------------------------------------------------------------
@@ -359,17 +397,32 @@ def _sampler(pool: _Pool, arm: Arm) -> ArmResult:
     return ArmResult(text=_diff(d), verdict=NOT_REPRODUCED, note="not shown to differ")
 
 
+def _fit_of(row: TrialRow) -> str:
+    """The residual model a trial was evaluated with (its run-folder path; one per fit of the study)."""
+    return str(json.loads(row.config_json).get("residual_path"))
+
+
+def _ran(rows: Sequence[TrialRow]) -> list[TrialRow]:
+    return [r for r in rows if r.status == "done" and r.rollouts is not None]
+
+
 def _residual_change(pool: _Pool, arm: Arm) -> ArmResult:
     base = _rollouts(pool.trials(arm.residual_campaign, arm.explorer))
-    treat = _rollouts(pool.trials(arm.residual_campaign, arm.residual))
-    d = bootstrap_percent_change(base, treat)
+    treated = _ran(pool.trials(arm.residual_campaign, arm.residual))
+    treat, fits = _rollouts(treated), [_fit_of(r) for r in treated]
+    d = bootstrap_percent_change(base, treat, treatment_groups=fits)
     _need(d)
+    n_fits = len(set(fits))
     text = f"{d.value:+.1f}% [{d.lo:.1f}, {d.hi:.1f}] ({np.mean(treat):.1f} vs {np.mean(base):.1f} rollouts)"
-    return ArmResult(text=text, verdict=_verdict(d.value <= -40.0))
+    note = f"{n_fits} residual fits, resampled by fit" if n_fits > 1 else "one residual fit"
+    return ArmResult(text=text, verdict=_verdict(d.value <= -40.0), note=note)
 
 
 def _residual_level(pool: _Pool, arm: Arm) -> ArmResult:
-    d = mean_interval(_rollouts(pool.trials(arm.residual_campaign, arm.residual)))
+    treated = _ran(pool.trials(arm.residual_campaign, arm.residual))
+    fits = [_fit_of(r) for r in treated]
+    values = _rollouts(treated)
+    d = bootstrap_mean(values, fits) if len(set(fits)) > 1 else mean_interval(values)
     _need(d)
     return ArmResult(text=_mean(d), verdict=_verdict(d.hi < 10))
 

@@ -17,7 +17,7 @@ from view_core.campaign.grid import TRAIN, format_value
 from view_core.report.claims import Interval, claims_table, has_paper_campaigns
 from view_core.report.data import CampaignData
 from view_core.report.paired import paired_differences
-from view_core.report.stats import CellSummary, percent_change
+from view_core.report.stats import CellSummary, mean_sem, percent_change
 
 __all__ = ["Block", "build_blocks", "render_markdown", "render_html"]
 
@@ -102,6 +102,56 @@ def _change_table(data: CampaignData) -> Block | None:
     return Block(
         "table", headers=["cell", f"rollouts: {labels[0]}", f"rollouts: {labels[1]}", "change", "success"], rows=body
     )
+
+
+def _fits_table(data: CampaignData) -> Block | None:
+    """One row per residual fit (a study with ``residual.fits`` > 1 and ``[report] compare``): its training data and
+    the rollouts of the evaluation trials that used it, against the baseline's on the same trials.
+    """
+    compare = data.spec.report.compare
+    residual = data.spec.residual
+    if not compare or residual is None or residual.fits < 2:
+        return None
+    base, treat = compare
+    main = [t for t in data.trials if t.stage != TRAIN and t.status == "done" and t.rollouts is not None]
+    baseline = {
+        (json.dumps(t.cell, sort_keys=True), t.trial_index): float(t.rollouts or 0) for t in main if t.variant == base
+    }
+    body = []
+    for art in sorted(data.artifacts, key=lambda a: (a.meta.get("fit_index", 0), a.created_at)):
+        used = [t for t in main if t.variant == treat and art.sha256 in t.config_json]
+        mine = [float(t.rollouts or 0) for t in used]
+        theirs = [
+            b
+            for b in (baseline.get((json.dumps(t.cell, sort_keys=True), t.trial_index)) for t in used)
+            if b is not None
+        ]
+        m, se = mean_sem(mine)
+        change = percent_change(sum(theirs) / len(theirs), m) if theirs and len(theirs) == len(mine) else math.nan
+        meta = art.meta
+        body.append(
+            [
+                str(meta.get("fit_index", 0)),
+                f"`{art.sha256[:12]}`",
+                f"{meta.get('used', '-')} / {meta.get('trials', '-')}",
+                str(meta.get("pairs", "-")),
+                _num(meta.get("prior_error_m", math.nan), ".3f"),
+                str(len(mine)),
+                _pm(m, se),
+                "-" if math.isnan(change) else f"{change:+.1f}%",
+            ]
+        )
+    headers = [
+        "fit",
+        "model",
+        "solved / training trials",
+        "pairs",
+        "prior error, m",
+        "trials",
+        f"rollouts: {data.spec.variant_label(treat)}",
+        f"vs {data.spec.variant_label(base)}",
+    ]
+    return Block("table", headers=headers, rows=body)
 
 
 def _signed(iv: Interval, unit: str = "") -> str:
@@ -251,6 +301,17 @@ def _campaign_blocks(data: CampaignData, figures: dict[str, list[Path]], out: Pa
     train = [s for s in data.summaries if s.stage == TRAIN]
     if train:
         blocks += [Block("h3", "Residual training stage"), _cell_table(train, axes)]
+    fits = _fits_table(data)
+    if fits is not None:
+        blocks += [
+            Block("h3", "Residual fits"),
+            Block(
+                "p",
+                "Each fit is a residual trained on its own training trials; evaluation trial i used fit i % fits. "
+                "Rollouts over every cell, beside the baseline on the same cells and trial indices.",
+            ),
+            fits,
+        ]
     for art in data.artifacts:
         meta = art.meta
         stats = {k: v for k, v in meta.items() if k not in ("stats",)}
