@@ -18,6 +18,7 @@ global torch, numpy and thread settings are never touched. Same seed, data and t
 from __future__ import annotations
 
 import errno
+import io
 import itertools
 import math
 from pathlib import Path
@@ -161,7 +162,12 @@ class MLPResidual(Residual):
 
     # persistence -------------------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
-        """Write weights, normalisation statistics, hyper-parameters and seed to one ``torch.save`` file."""
+        """Write weights, normalisation statistics, hyper-parameters and seed to one ``torch.save`` file.
+
+        The bytes depend on the model alone: ``torch.save`` to a path names the archive's folder after the file,
+        so the archive is built in memory (folder "archive") and then written, and the same model saved under
+        another name (a campaign's temporary file, named by its process) has the same content digest.
+        """
         if self._net is None:
             raise NotFittedError("MLPResidual.save: the residual is not trained; call fit() or load() first")
         entropy = self._seed.entropy
@@ -176,7 +182,9 @@ class MLPResidual(Residual):
             "stats": {k: torch.from_numpy(v.copy()) for k, v in self._stats.items()},
             "state_dict": self._net.state_dict(),
         }
-        torch.save(payload, Path(path))
+        buffer = io.BytesIO()
+        torch.save(payload, buffer)
+        Path(path).write_bytes(buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> MLPResidual:

@@ -69,6 +69,17 @@ def test_save_load_gives_bit_identical_predictions(trained, tmp_path) -> None:
     assert loaded.hyperparameters() == model.hyperparameters()
 
 
+def test_the_saved_bytes_do_not_depend_on_the_file_name(trained, tmp_path) -> None:
+    # a campaign names a model by its sha256 after saving it under a temporary name that holds its process id
+    model, _, _ = trained
+    a, b = tmp_path / ".fit-123.tmp", tmp_path / "other" / "residual.model"
+    b.parent.mkdir()
+    model.save(a)
+    model.save(b)
+    assert a.read_bytes() == b.read_bytes()
+    np.testing.assert_array_equal(MLPResidual.load(b).predict(np.zeros((1, 3))), model.predict(np.zeros((1, 3))))
+
+
 def test_same_seed_same_weights_and_other_seed_differs() -> None:
     priors, solved = pairs(np.random.default_rng(3), 20)
 

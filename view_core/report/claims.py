@@ -492,7 +492,8 @@ CLAIMS = (
         text="more than 40% fewer rollouts with the residual",
         rule=(
             "percent change of mean rollouts, residual vs without, pooled over tasks: point estimate <= -40% "
-            "(95% percentile bootstrap, 2,000 resamples, seed 0)"
+            "(95% percentile bootstrap, 2,000 resamples, seed 0; with several fits, the treated trials resampled by "
+            "fit)"
         ),
         paper="> 40% fewer",
         evaluate=_residual_change,
@@ -500,7 +501,8 @@ CLAIMS = (
     Claim(
         campaign="residual",
         text="fewer than 10 rollouts with the residual",
-        rule="mean rollouts of the residual variant, pooled over tasks: mean + 1.96 SEM < 10",
+        rule="mean rollouts of the residual variant, pooled over tasks: upper 95% bound < 10 (mean + 1.96 SEM; "
+        "with several fits, a bootstrap resampled by fit)",
         paper="< 10",
         evaluate=_residual_level,
     ),
