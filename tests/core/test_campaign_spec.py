@@ -211,6 +211,14 @@ def test_shipped_campaigns_match_the_paper_studies():
     assert res.residual.params == {"lr": 0.1} and res.base["explorer"] == "view"  # the paper appendix's rate
     res_v = load_spec(CAMPAIGNS / "residual-viewil.toml")
     assert res_v.base["explorer"] == "viewil" and res_v.campaign.seed == res.campaign.seed  # the same cup positions
+    for study in (noise, comp, expl, res):  # the paper's simulations knew the object's track; viewil's camera does not
+        bias = {
+            name: v.get("object_noise_std_m", study.base.get("object_noise_std_m"))
+            for name, v in study.variants.items()
+        }
+        assert bias == {name: 0.01 if e == "viewil" else 0.0 for name, (e, _) in arms(study).items()}, (
+            study.campaign.name
+        )
     dep = load_spec(CAMPAIGNS / "departures.toml")
     assert dep.axes["noise_std_m"] == [0.15, 0.25] and dep.campaign.trials == 50
     switched = {k for v in dep.variants.values() for k in v.get("explorer_params", {})}
