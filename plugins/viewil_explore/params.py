@@ -51,7 +51,7 @@ class SplitParams(Params):
     task_optimizer_params: dict[str, Any] | None = plugin_params_field(
         "task_optimizer", "its parameters (None: TASK_OPTIMIZER_DEFAULTS)"
     )
-    task_delta_m: float = Field(0.3, ge=0, description="half-width of each task row's box around its start, m")
+    task_delta_m: float = Field(0.05, ge=0, description="half-width of each task row's box around its start, m")
     task_object_margin_m: float = Field(
         0.05, ge=0, description="each task row's box also covers the demonstration's object there +- this, m"
     )
