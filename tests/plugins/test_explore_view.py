@@ -6,7 +6,7 @@ from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptim
 from viewil_explore.grasp import CVTGraspSearch
 from viewil_explore.optimizers import BayesianOptimizer
 from viewil_explore.params import VIEWIL_DEPARTURES
-from viewil_explore.regions import grasp_box
+from viewil_explore.regions import grasp_box, task_box
 from viewil_explore.samplers import UniformSampler, ViewSampler
 from viewil_explore.split import SplitExplorer
 from viewil_explore.view import SplitBOExplorer, ViewExplorer, ViewilExplorer
@@ -339,8 +339,12 @@ def test_task_rows_start_where_the_held_object_lands_on_the_demonstration():
         want = problem.workspace.clip(demo[row] - offset)
         assert np.allclose(kwargs["x0"], want), row
         assert not np.allclose(kwargs["x0"], ex._prior[row], atol=0.02)  # not the prior's point (0.1 m noise)
-        box = problem.workspace.intersect(
-            type(bounds)(lower=want - ex.params.task_delta_m, upper=want + ex.params.task_delta_m)
+        box = task_box(
+            want,
+            demo[row],
+            delta_m=ex.params.task_delta_m,
+            object_margin_m=ex.params.task_object_margin_m,
+            workspace=problem.workspace,
         )
         assert np.allclose(bounds.lower, box.lower) and np.allclose(bounds.upper, box.upper)
     # the fake world carries the object rigidly, so that start solves the task in the next rollout
@@ -386,9 +390,18 @@ def test_without_correct_start_task_rows_start_at_the_prior():
     while ex.phase == "grasp":
         ex.tell(world.feedback(ex.ask()))
     g = problem.subtask.grasp_index
+    demo = problem.subtask.prior.obj.positions_m
+    p = ex.params
     for row, (_, _, (bounds,), kwargs, _) in zip((g + 1, g + 2), reg.made("optimizers", "probe")[-2:], strict=True):
         assert np.array_equal(kwargs["x0"], ex._prior[row])
-        assert np.allclose(bounds.lower, problem.workspace.clip(ex._prior[row] - ex.params.task_delta_m))
+        box = task_box(
+            ex._prior[row],
+            demo[row],
+            delta_m=p.task_delta_m,
+            object_margin_m=p.task_object_margin_m,
+            workspace=WORKSPACE,
+        )
+        assert np.allclose(bounds.lower, box.lower) and np.allclose(bounds.upper, box.upper)
 
 
 def test_task_boxes_reach_the_demonstrated_object_a_noisy_prior_row_misses():
