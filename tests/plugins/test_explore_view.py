@@ -399,7 +399,7 @@ def test_without_correct_start_task_rows_start_at_the_prior():
             demo[row],
             delta_m=p.task_delta_m,
             object_margin_m=p.task_object_margin_m,
-            workspace=WORKSPACE,
+            workspace=problem.workspace,
         )
         assert np.allclose(bounds.lower, box.lower) and np.allclose(bounds.upper, box.upper)
 
