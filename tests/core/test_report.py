@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 from campaign_fakes import FAKE_ROBOT, FAKE_TRIAL, fake_registry, trial_row
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from view_core.campaign import SerialBackend, parse_spec, run_campaign
 from view_core.campaign.rows import RolloutRow
@@ -270,3 +271,55 @@ def test_a_study_with_several_residual_fits_reports_each_fit(tmp_path):
     # each fit was used by the evaluation trials of every other index: 2 of 4 per task, 2 tasks
     assert all(row.split("|")[6].strip() == "4" for row in fits)
     assert all(row.split("|")[8].strip().endswith("%") for row in fits)
+
+
+CROWDED = """
+[campaign]
+name = "crowded"
+seed = 8
+trials = 1
+retries = 0
+
+[axes]
+task = ["pick", "push", "move"]
+noise_std_m = [0.05, 0.25]
+
+[report]
+x = "noise_std_m"
+facet = "task"
+title = "A long title: the extracted prior against the recording's truth, with distractors"
+""" + "".join(
+    f'\n[variants.v{i}]\nexplorer = "view"\nlabel = "arm {i}, a label as long as a video study\'s arm names"\n'
+    for i in range(8)
+)
+
+
+def test_no_legend_covers_a_figures_title(tmp_path, monkeypatch):
+    import view_core.report.figures as figures
+
+    drawn = []
+    save = figures._save
+
+    def keep(fig, out, stem):
+        paths = save(fig, out, stem)
+        drawn.append((stem, fig))
+        return paths
+
+    monkeypatch.setattr(figures, "_save", keep)
+    path = tmp_path / "crowded.db"
+    run_campaign(
+        parse_spec(CROWDED), backend=SerialBackend(trial_fn=FAKE_TRIAL, robot_factory=FAKE_ROBOT), db_path=path
+    )
+    (data,) = load_campaigns(path)
+    assert figures.summary_layout(data) == "lines"
+    figures.draw_figures(data, tmp_path / "out")
+    assert {stem for stem, _ in drawn} == {"crowded-summary", "crowded-learning"}
+    for stem, fig in drawn:
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        renderer = canvas.get_renderer()
+        (title,) = [t.get_window_extent(renderer) for t in fig.texts if t.get_text() == fig.get_suptitle()]
+        assert fig.legends, stem
+        for legend in fig.legends:
+            assert len(legend.get_texts()) >= 8, stem
+            assert not title.overlaps(legend.get_window_extent(renderer)), f"{stem}: the legend covers the title"

@@ -52,6 +52,15 @@ _STYLE: dict[str, Any] = {
     "savefig.bbox": "tight",
 }
 SUCCESS_BAND = 80.0
+#: height of one legend entry at ``legend.fontsize`` 7 with matplotlib's default spacing, inches; a figure with a
+#: legend beside it is at least that tall per entry, plus room for its title, so the legend never reaches the title
+_LEGEND_ENTRY_IN = 0.15
+_TITLE_ROOM_IN = 0.6
+
+
+def _height_for(entries: int, minimum_in: float) -> float:
+    """A figure's height, inches: ``minimum_in``, or taller so a legend of ``entries`` beside it clears the title."""
+    return max(minimum_in, entries * _LEGEND_ENTRY_IN + _TITLE_ROOM_IN)
 
 
 @contextmanager
@@ -100,7 +109,8 @@ def _bars(data: CampaignData, out: Path) -> list[Path]:
     facets = _ordered([_facet(spec, s) for s in rows])
     skip = (spec.report.facet,)
     series = _ordered([_series(spec, s, skip=skip) for s in rows])
-    fig = Figure(figsize=(max(6.5, 0.6 * len(facets) * max(1, len(series)) + 3.5), 2.8), layout="constrained")
+    width_in = max(6.5, 0.6 * len(facets) * max(1, len(series)) + 3.5)
+    fig = Figure(figsize=(width_in, _height_for(len(series) + 1, 2.8)), layout="constrained")
     ax_r, ax_s = fig.subplots(1, 2)
     width = 0.8 / max(1, len(series))
     for j, name in enumerate(series):
@@ -125,7 +135,7 @@ def _bars(data: CampaignData, out: Path) -> list[Path]:
     ax_s.set_ylabel("success rate (%), 95% Wilson")
     ax_s.set_ylim(0, 105)
     ax_s.axhspan(SUCCESS_BAND, 100, color=PALETTE[2], alpha=0.12, lw=0, label=f"> {SUCCESS_BAND:.0f}% success")
-    fig.legend(*ax_s.get_legend_handles_labels(), loc="outside right upper", frameon=False)
+    fig.legend(*ax_s.get_legend_handles_labels(), loc="outside right center", frameon=False)
     fig.suptitle(spec.report.title or f"{spec.name}: rollouts and success", fontsize=9)
     return _save(fig, out, f"{spec.name}-summary")
 
@@ -137,7 +147,7 @@ def _lines(data: CampaignData, out: Path) -> list[Path]:
     facets = _ordered([_facet(spec, s) for s in rows])
     skip = (spec.report.facet, x_axis)
     series = _ordered([_series(spec, s, skip=skip) for s in rows])
-    fig = Figure(figsize=(7.0, 4.6), layout="constrained")
+    fig = Figure(figsize=(7.0, _height_for(len(facets) * len(series), 4.6)), layout="constrained")
     ax_r, ax_s = fig.subplots(2, 1, sharex=True)
     for i, f in enumerate(facets):
         for j, name in enumerate(series):
@@ -177,7 +187,7 @@ def _lines(data: CampaignData, out: Path) -> list[Path]:
     ax_s.axhspan(SUCCESS_BAND, 100, color=PALETTE[2], alpha=0.12, lw=0)
     ax_s.set_xlabel(x_axis)
     ax_s.set_xticks(sorted({float(s.cell[x_axis]) for s in rows}))
-    fig.legend(*ax_r.get_legend_handles_labels(), loc="outside right upper", frameon=False)
+    fig.legend(*ax_r.get_legend_handles_labels(), loc="outside right center", frameon=False)
     fig.suptitle(spec.report.title or f"{spec.name}: rollouts and success vs {x_axis}", fontsize=9)
     return _save(fig, out, f"{spec.name}-summary")
 
@@ -319,7 +329,7 @@ def _learning(data: CampaignData, out: Path) -> list[Path] | None:
     facets = sorted(_ordered([f for f, _ in groups]), key=lambda f: order.get(f, len(order)))
     rank = {n: i for i, n in enumerate(_ordered([_series(spec, s, skip=(facet,)) for s in data.main()]))}
     names = sorted(_ordered([n for _, n in groups]), key=lambda n: rank.get(n, len(rank)))
-    fig = Figure(figsize=(2.6 * len(facets) + 2.2, 2.6), layout="constrained")
+    fig = Figure(figsize=(2.6 * len(facets) + 2.2, _height_for(len(names), 2.6)), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(facets), sharey=True))
     for ax, f in zip(axes, facets, strict=True):
         for j, name in enumerate(names):
@@ -333,7 +343,7 @@ def _learning(data: CampaignData, out: Path) -> list[Path] | None:
         ax.set_title(f)
         ax.set_xlabel("rollout")
     axes[0].set_ylabel("best mean waypoint reward so far")
-    fig.legend(*axes[-1].get_legend_handles_labels(), loc="outside right upper", frameon=False)
+    fig.legend(*axes[-1].get_legend_handles_labels(), loc="outside right center", frameon=False)
     fig.suptitle(f"{spec.name}: learning curves (mean ± SEM over trials)", fontsize=9)
     return _save(fig, out, f"{spec.name}-learning")
 
