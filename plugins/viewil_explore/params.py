@@ -79,6 +79,9 @@ class SplitParams(Params):
         "prior", description="rollout 1's grasp row: the prior's, or with object_first the object's grasp estimate"
     )
     direct_approach: bool = Field(False, description="approach rows before the grasp are held at the start")
+    end_at_release: bool = Field(
+        False, description="plans end at the first release after the grasp: the rows after it are dropped"
+    )
 
     def task_optimizer_settings(self) -> dict[str, Any]:
         """The task optimizer's parameters, with ``TASK_OPTIMIZER_DEFAULTS`` when none are given."""
@@ -168,6 +171,7 @@ VIEWIL_DEPARTURES: dict[str, Any] = {
     "probe_side_steps_m": (0.025, 0.05),
     "correct_start": True,
     "direct_approach": True,
+    "end_at_release": True,
     "local_objective": "variation",
     "task_objective": "error",
     "regrasp_after": 3,

@@ -7,7 +7,9 @@ at row g+1, plans are the grasp rows 0..g+1 with row g replaced by the grasp sea
 g is fixed at that grasp (omega*_grasp) and the task rows g+1..n-1 are searched by one optimizer each
 (``TaskSearch``) in full plans. Losing the object once in the task phase is only a low reward; a grasp that loses it
 ``regrasp_after`` rollouts in a row (a rim pinch that held for one motion but not for the task's) was not a grasp
-after all, and the grasp search resumes where it stopped.
+after all, and the grasp search resumes where it stopped. With ``end_at_release`` every plan stops at the first
+release after the grasp: past it the demonstrated object stands still, and a person's hand moving on from a cup
+it set down would sweep a robot's open fingers through it (docs/decisions.md#split.end_at_release).
 """
 
 from __future__ import annotations
@@ -27,6 +29,15 @@ from viewil_explore.regions import grasp_box, task_box
 from viewil_explore.task import TaskSearch
 
 __all__ = ["SplitExplorer", "TASK_OPTIMIZER_DEFAULTS"]
+
+
+def _release_end(gripper: np.ndarray, grasp_index: int) -> int:
+    """How many rows a plan keeps with ``end_at_release``: up to the first open row after the grasp (the release),
+    or all of them when the prior never opens again.
+    """
+    g = np.asarray(gripper, dtype=np.float64)
+    opened = np.flatnonzero(g[grasp_index + 1 :] < 0.5)
+    return int(grasp_index + 1 + opened[0] + 1) if opened.size else int(g.size)
 
 
 class SplitExplorer(Explorer):
@@ -52,6 +63,8 @@ class SplitExplorer(Explorer):
         self._prior = prior_positions(problem)
         if p.direct_approach:
             self._prior[1 : self._g] = self._prior[0]
+        if p.end_at_release:
+            self._prior = self._prior[: _release_end(sub.prior.hand.gripper, self._g)]
         self.box: Box = grasp_box(
             sub.prior.hand.positions_m[self._g],
             sub.object_grasp_m,

@@ -27,6 +27,7 @@ PAPER = {
     "probe_side_steps_m": (),
     "correct_start": False,
     "direct_approach": False,
+    "end_at_release": False,
     "local_objective": "reward",
     "task_objective": "reward",
     "regrasp_after": 0,

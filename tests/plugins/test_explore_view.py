@@ -353,25 +353,29 @@ def test_task_rows_start_where_the_held_object_lands_on_the_demonstration():
     assert ex.done and np.all(world.feedback(ex.solution).object_error_m[g + 1 :] < ex.params.freeze_m)
 
 
-def test_rows_after_the_release_keep_the_priors_motion_away_from_it():
-    # a move whose prior ends with the hand's retreat after the release. With correct_start the release row starts at
-    # "demo point - held offset"; the retreat row keeps the prior's motion away from the release row. The held offset
-    # would send it to the same point (the object rests there), the open hand back down onto the cup.
-    world, problem = setup(task="move", noise=0.1, seed=2, object_noise=0.0)
+def _move_with_a_retreat_row(seed=2):
+    """A move whose prior ends with the hand's retreat after the release (the demonstrated cup stays put)."""
+    world, problem = setup(task="move", noise=0.1, seed=seed, object_noise=0.0)
     hand = problem.subtask.prior.hand
-    up_m = np.array([0.0, 0.0, 0.1])
     t = np.arange(5, dtype=float)
     world.obj_track_m = np.vstack([world.obj_track_m, world.obj_track_m[-1]])
     prior = Prior(
         hand=Trajectory(
             times_s=t,
-            positions_m=np.vstack([hand.positions_m, hand.positions_m[-1] + up_m]),
+            positions_m=np.vstack([hand.positions_m, hand.positions_m[-1] + [0.0, 0.0, 0.1]]),
             contact=np.r_[hand.contact, False],
             gripper=np.r_[hand.gripper, 0.0],
         ),
         obj=ObjectTrack(tag="cup", times_s=t, positions_m=world.obj_track_m),
     )
-    problem = ExplorationProblem(subtask=Subtask(prior=prior, grasp_index=1), workspace=WORKSPACE, reward_unit="m")
+    return world, ExplorationProblem(subtask=Subtask(prior=prior, grasp_index=1), workspace=WORKSPACE, reward_unit="m")
+
+
+def test_rows_after_the_release_keep_the_priors_motion_away_from_it():
+    # a move whose prior ends with the hand's retreat after the release. With correct_start the release row starts at
+    # "demo point - held offset"; the retreat row keeps the prior's motion away from the release row. The held offset
+    # would send it to the same point (the object rests there), the open hand back down onto the cup.
+    world, problem = _move_with_a_retreat_row()
     reg = RecordingRegistry({("optimizers", "probe"): ScriptedOptimizer})
     ex = view(problem, registry=reg, task_optimizer="probe", correct_start=True)
     while ex.phase == "grasp":
@@ -381,6 +385,29 @@ def test_rows_after_the_release_keep_the_priors_motion_away_from_it():
     assert not np.allclose(place, ex._prior[3], atol=0.02)  # the release row was corrected (0.1 m prior noise)
     assert np.allclose(retreat, WORKSPACE.clip(place + ex._prior[4] - ex._prior[3]))
     assert retreat[2] > place[2] + 0.05  # up and away, not back down onto the cup
+
+
+@pytest.mark.parametrize("end_at_release", [False, True])
+def test_with_end_at_release_every_plan_stops_at_the_release(end_at_release):
+    # rows 0-4: start, grasp, carry, release (the gripper's first 0 after the grasp), retreat
+    world, problem = _move_with_a_retreat_row()
+    assert problem.subtask.prior.hand.gripper.tolist() == [0.0, 1.0, 1.0, 0.0, 0.0]
+    ex = view(problem, correct_start=True, end_at_release=end_at_release)
+    rows = np.arange(4 if end_at_release else 5)
+    result = run(ex, world, budget=60)
+    plans = result["plans"]
+    assert np.array_equal(plans[0].index, rows)  # rollout 1 replays the prior, up to the release
+    assert all(len(p) == 3 for p in plans if p.index[-1] == 2)  # grasp-phase plans end at row g+1 as before
+    assert all(np.array_equal(p.index, rows) for p in plans if len(p) > 3)
+    assert ex.done and np.array_equal(ex.solution.index, rows)
+    assert np.array_equal(ex.solution.gripper, problem.subtask.prior.hand.gripper[rows])
+
+
+def test_end_at_release_keeps_every_row_of_a_prior_that_never_opens():
+    _, problem = setup(task="pick", noise=0.05, seed=1, object_noise=0.0)
+    n = len(problem.subtask.prior)
+    ex = view(problem, end_at_release=True)
+    assert np.array_equal(ex.ask().index, np.arange(n))
 
 
 def test_without_correct_start_task_rows_start_at_the_prior():
