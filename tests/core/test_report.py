@@ -323,3 +323,6 @@ def test_no_legend_covers_a_figures_title(tmp_path, monkeypatch):
         for legend in fig.legends:
             assert len(legend.get_texts()) >= 8, stem
             assert not title.overlaps(legend.get_window_extent(renderer)), f"{stem}: the legend covers the title"
+        if stem == "crowded-learning":  # 16 series, more than the palette's colours: still no two lines alike
+            looks = [(line.get_color(), line.get_linestyle()) for line in fig.axes[0].get_lines()]
+            assert len(looks) == 16 and len(set(looks)) == 16

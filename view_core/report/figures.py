@@ -337,7 +337,9 @@ def _learning(data: CampaignData, out: Path) -> list[Path] | None:
                 continue
             x, mean, sem = learning_curve(groups[(f, name)])
             colour = PALETTE[j % len(PALETTE)]
-            ax.plot(x, mean, color=colour, lw=1.2, label=name)
+            # past the palette's last colour the next lines take the next line style (32 looks before any repeats)
+            style = LINESTYLES[(j // len(PALETTE)) % len(LINESTYLES)]
+            ax.plot(x, mean, color=colour, ls=style, lw=1.2, label=name)
             if not np.all(np.isnan(sem)):
                 ax.fill_between(x, mean - sem, mean + sem, color=colour, alpha=0.2, lw=0)
         ax.set_title(f)
