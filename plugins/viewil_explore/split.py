@@ -31,13 +31,10 @@ from viewil_explore.task import TaskSearch
 __all__ = ["SplitExplorer", "TASK_OPTIMIZER_DEFAULTS"]
 
 
-def _release_end(gripper: np.ndarray, grasp_index: int) -> int:
-    """How many rows a plan keeps with ``end_at_release``: up to the first open row after the grasp (the release),
-    or all of them when the prior never opens again.
-    """
-    g = np.asarray(gripper, dtype=np.float64)
-    opened = np.flatnonzero(g[grasp_index + 1 :] < 0.5)
-    return int(grasp_index + 1 + opened[0] + 1) if opened.size else int(g.size)
+def _release_row(gripper: np.ndarray, grasp_index: int) -> int | None:
+    """The release: the first row after the grasp whose gripper command is open; None when it never opens again."""
+    opened = np.flatnonzero(np.asarray(gripper, dtype=np.float64)[grasp_index + 1 :] < 0.5)
+    return int(grasp_index + 1 + opened[0]) if opened.size else None
 
 
 class SplitExplorer(Explorer):
@@ -63,8 +60,9 @@ class SplitExplorer(Explorer):
         self._prior = prior_positions(problem)
         if p.direct_approach:
             self._prior[1 : self._g] = self._prior[0]
-        if p.end_at_release:
-            self._prior = self._prior[: _release_end(sub.prior.hand.gripper, self._g)]
+        release = _release_row(sub.prior.hand.gripper, self._g)
+        if p.end_at_release and release is not None:
+            self._prior = self._prior[: release + 1]
         self.box: Box = grasp_box(
             sub.prior.hand.positions_m[self._g],
             sub.object_grasp_m,
@@ -244,18 +242,15 @@ class SplitExplorer(Explorer):
         obj = np.asarray(feedback.rollout.object_positions_m)
         errors = self._done_errors(feedback)
         demo = np.asarray(self.problem.subtask.prior.obj.positions_m)
-        gripper = np.asarray(self.problem.subtask.prior.hand.gripper)
         held = np.asarray(feedback.holding, dtype=bool) & (not feedback.object_lost)
         m = len(feedback.plan)
         x0 = prior_x.copy()
-        release: int | None = None  # index into task_rows of the first open row after the grasp
+        release = _release_row(self.problem.subtask.prior.hand.gripper, self._g)
         for j, row in enumerate(task_rows):
-            if release is not None:
-                r = release
+            if release is not None and row > release:
+                r = release - int(task_rows[0])  # the release's index into task_rows
                 x0[j] = self.problem.workspace.clip(x0[r] + prior_x[j] - prior_x[r])
                 continue
-            if gripper[row] < 0.5:
-                release = j
             if row < m and errors[row] < self.params.freeze_m:
                 continue
             held_so_far = np.flatnonzero(held[: min(row, m - 1) + 1])
