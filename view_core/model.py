@@ -534,9 +534,35 @@ class Feedback:
         """The robot held the object at plan row ``row`` and never lost it."""
         return bool(self.holding[row]) and not self.object_lost
 
-    def solved_from(self, row: int, freeze_m: float) -> bool:
-        """Held at ``row`` and the last row (where the object ends: the task's outcome) has its object error under
-        ``freeze_m`` metres: the test the explorers share for "this rollout did the task"
-        (docs/decisions.md#task.full_plan_success).
+    def done_errors_m(
+        self, track_m: np.ndarray, *, freeze_m: float, rest_m: float, errors_m: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(M,) metres per plan row, what the done test compares with ``freeze_m``: ``errors_m`` (default
+        ``object_error_m``), except where the demonstrated object rests. track_m: (N, 3) metres, the
+        demonstration's object at the subtask's rows (``plan.index`` indexes it); it rests at a row within ``rest_m``
+        of its height at row 0. There the value is the larger of ``errors_m`` and the height miss times
+        freeze_m / rest_m, so a resting row passes only within ``rest_m`` of the demonstration's height: a pushed
+        cup held 2 cm up is not where the demonstration left it (docs/decisions.md#split.rest_m). rest_m = 0: no
+        rest test.
         """
-        return self.held_at(row) and bool(self.object_error_m[-1] < freeze_m)
+        errors = np.asarray(self.object_error_m if errors_m is None else errors_m, dtype=np.float64)
+        if rest_m <= 0:
+            return errors
+        demo_z = np.asarray(track_m, dtype=np.float64)[:, 2]
+        want_z = demo_z[self.plan.index]
+        # the rollout may be the whole plan, earlier subtasks' rows first: this plan's rows are its last M
+        seen_z = np.asarray(self.rollout.object_positions_m, dtype=np.float64)[-len(self.plan) :, 2]
+        miss = np.abs(seen_z - want_z) * (freeze_m / rest_m)
+        return np.where(np.abs(want_z - demo_z[0]) <= rest_m, np.maximum(errors, miss), errors)
+
+    def solved_from(self, row: int, freeze_m: float, *, track_m: np.ndarray | None = None, rest_m: float = 0.0) -> bool:
+        """Held at ``row`` and the last row (where the object ends: the task's outcome) under the done test
+        (``done_errors_m``: its object error under ``freeze_m`` metres and, with ``track_m`` and ``rest_m``, a
+        resting object within ``rest_m`` of the demonstration's height): the test the explorers share for "this
+        rollout did the task" (docs/decisions.md#task.full_plan_success).
+        """
+        if not self.held_at(row):
+            return False
+        if track_m is None:
+            return bool(self.object_error_m[-1] < freeze_m)
+        return bool(self.done_errors_m(track_m, freeze_m=freeze_m, rest_m=rest_m)[-1] < freeze_m)

@@ -57,9 +57,9 @@ class UnifiedBO(_OnePlanExplorer):
 
     Each row is boxed ``prior +- delta_m`` within the workspace, x0 = the prior; the value is the sum over those
     rows of the rewards (``objective="reward"``, the paper's) or of minus the object errors (``"error"``, as viewil's
-    task phase). Done when one rollout holds the object at row g+1 and has its last row under ``freeze_m``
-    (``Feedback.solved_from``): the split explorers' success test, so the comparison is about the search, not the
-    criterion.
+    task phase). Done when one rollout holds the object at row g+1 and has its last row under ``freeze_m``, a resting
+    object within ``rest_m`` of the demonstration's height (``Feedback.solved_from``): the split explorers' success
+    test, so the comparison is about the search, not the criterion.
 
     Parameters: ``UnifiedBOParams``: each row's box and the done test are the split explorers' (so the comparison
     is about the search, not the criterion), and the optimizer's defaults are their task phase's.
@@ -108,5 +108,6 @@ class UnifiedBO(_OnePlanExplorer):
         assert self._x is not None
         values = feedback.rewards if self.params.objective == "reward" else -np.asarray(feedback.object_error_m)
         self._opt.tell(self._x, float(np.sum(values[1:])))
-        if feedback.solved_from(self.problem.subtask.grasp_index + 1, self.params.freeze_m):
+        p, sub = self.params, self.problem.subtask
+        if feedback.solved_from(sub.grasp_index + 1, p.freeze_m, track_m=sub.prior.obj.positions_m, rest_m=p.rest_m):
             self._solution = feedback.plan

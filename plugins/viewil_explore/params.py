@@ -40,6 +40,13 @@ MAX_PROBE_STEP_M = 0.1
 TASK_OPTIMIZER_DEFAULTS: dict[str, dict[str, Any]] = {"bo": {"kappa": 1.0, "length_scale_min": 0.1}}
 
 
+#: the done test's rest rule, shared by every explorer that stops on it (docs/decisions.md#split.rest_m)
+REST_M_DESCRIPTION = (
+    "where the demonstrated object rests (within this of its first height), the done test also wants the rollout's "
+    "object within this of the demonstration's height, m (0: no)"
+)
+
+
 class SplitParams(Params):
     """The grasp/task split and its task phase (decisions: ``split.*``)."""
 
@@ -58,6 +65,7 @@ class SplitParams(Params):
     freeze_m: float = Field(
         0.025, gt=0, description="a task row freezes under this object error (a pixel reward's: at the object), m"
     )
+    rest_m: float = Field(0.015, ge=0, description=REST_M_DESCRIPTION)
     task_objective: Literal["error", "reward"] = Field(
         "reward", description="what task optimizers maximise: the reward, or minus the observed 3-D object error"
     )
@@ -159,6 +167,7 @@ class UnifiedBOParams(Params):
     freeze_m: float = Field(
         0.025, gt=0, description="done when held at g+1 and the last row's object error is under this, m"
     )
+    rest_m: float = Field(0.015, ge=0, description=REST_M_DESCRIPTION)
     objective: Literal["error", "reward"] = Field("reward", description="summed reward, or minus object error")
 
 

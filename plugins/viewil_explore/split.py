@@ -88,7 +88,13 @@ class SplitExplorer(Explorer):
         """(M,) metres, per row, what the task phase's done test (freeze, thaw, solved) measures: here the observed 3-D
         object error; the paper's arm overrides it (``viewil_explore.view``, docs/decisions.md#split.done_on).
         """
-        return np.asarray(feedback.object_error_m, dtype=np.float64)
+        return self._with_rest(feedback, np.asarray(feedback.object_error_m, dtype=np.float64))
+
+    def _with_rest(self, feedback: Feedback, errors_m: np.ndarray) -> np.ndarray:
+        """``errors_m`` (M,) with the rest test (``rest_m``) folded in (``Feedback.done_errors_m``)."""
+        p = self.params
+        track = self.problem.subtask.prior.obj.positions_m
+        return feedback.done_errors_m(track, freeze_m=p.freeze_m, rest_m=p.rest_m, errors_m=errors_m)
 
     def _task_values(self, feedback: Feedback) -> np.ndarray:
         """(M,) what the task optimizers maximise per row: the reward, or minus the object error in metres."""

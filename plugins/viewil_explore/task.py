@@ -4,7 +4,8 @@ Rewards are per waypoint (the object's distance to the demonstration there), so 
 optimizer, told only its own row's value (its reward, or minus its object error). A row freezes once its object
 error is under ``freeze_m``: its optimizer stops and the point that got there is kept. The error is the distance the
 optimizers drive down: the 3-D object error, or, for optimizers of a pixel reward, that reward's distance in metres
-of the object's least visible motion (``reward_distance_m``; docs/decisions.md#split.done_on). A frozen row whose
+of the object's least visible motion (``reward_distance_m``; docs/decisions.md#split.done_on); where the
+demonstrated object rests, the explorer folds in its height miss (``Feedback.done_errors_m``). A frozen row whose
 error rises again (another row moved the object, or the physics varied) thaws and its optimizer resumes
 (docs/decisions.md#task.freeze_thaw). The search is solved when one rollout has its last row under ``freeze_m``: the
 task's outcome, where the object ends, matches the demonstration's (Algorithm 4's "while task is not successful";

@@ -36,7 +36,7 @@ class _DoneOnReward(SplitExplorer):
         if p.done_on == "objective" and p.task_objective == "reward" and self.problem.reward_unit == "px":
             distance = reward_distance_m(feedback)
             if distance is not None:
-                return distance
+                return self._with_rest(feedback, distance)
         return super()._done_errors(feedback)
 
 

@@ -24,8 +24,9 @@ batch has no exploration draws. Ties in a ranking are broken in a seeded random 
 does not always elect the earliest rollouts (docs/decisions.md#whirl.ranking_ties).
 
 There is no grasp/task split: every plan covers the whole subtask, and ``phase`` is always "task". Done when one
-rollout holds the object at row g+1 and has its last row (where the object ends) under ``freeze_m`` object error,
-the test the split explorers and the unified-BO baseline use, so the comparison is about the search, not the
+rollout holds the object at row g+1 and has its last row (where the object ends) under ``freeze_m`` object error
+(and, where the demonstrated object rests, within ``rest_m`` of its height: ``Feedback.solved_from``), the test the
+split explorers and the unified-BO baseline use, so the comparison is about the search, not the
 criterion (docs/decisions.md#whirl.freeze_m). The learn
 loop caps the rollouts at its budget (docs/decisions.md#learn.budget).
 """
@@ -62,6 +63,12 @@ class WhirlParams(Params):
     min_std_m: float = Field(0.005, gt=0, description="floor of the VAEs' per-coordinate std, m")
     freeze_m: float = Field(
         0.025, gt=0, description="done when held at g+1 and the last row is under this object error, m"
+    )
+    rest_m: float = Field(
+        0.015,
+        ge=0,
+        description="where the demonstrated object rests (within this of its first height), the done test also "
+        "wants the rollout's object within this of the demonstration's height, m (0: no)",
     )
 
     @model_validator(mode="after")
@@ -151,7 +158,8 @@ class WhirlExplorer(Explorer):
         self._returns.append(float(np.sum(rewards)))
         self._changes.append(float(np.sum(np.abs(rewards - reference))))
         self._sources.append(source)
-        if feedback.solved_from(self._held_row, self.params.freeze_m):
+        p, track = self.params, self.problem.subtask.prior.obj.positions_m
+        if feedback.solved_from(self._held_row, p.freeze_m, track_m=track, rest_m=p.rest_m):
             self._solution = plan
             return
         if len(self._returns) - self._batch_start == self.batch_size:

@@ -1,5 +1,7 @@
 """The lifecycles the core owns: Optimizer and Explorer ask/tell, plugin parameter models, the shared helpers."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pydantic import Field
@@ -186,6 +188,36 @@ def test_plan_and_feedback_helpers():
     # only the last row, where the object ends, is judged
     assert feedback(plan, holding=held, errors=np.array([0.0, 0.05, 0.05, 0.01])).solved_from(1, freeze_m=0.025)
     assert not feedback(plan, holding=held, errors=np.zeros(4), lost=True).solved_from(1, freeze_m=0.025)
+
+
+def test_the_done_test_holds_a_resting_object_to_rest_m_in_height():
+    # the demonstrated cup rests at rows 0, 1 and 3 (row 3 0.5 cm up, as a push ends) and is carried at row 2
+    h = problem().subtask.prior.hand
+    plan = Plan(positions_m=h.positions_m, gripper=h.gripper, index=np.arange(4))
+    track = np.array([[0.5, 0.0, 0.05], [0.5, 0.0, 0.05], [0.5, 0.1, 0.15], [0.5, 0.2, 0.055]])
+    seen = track + [[0.0, 0.0, 0.0], [0.0, 0.0, 0.01], [0.0, 0.0, 0.02], [0.004, 0.0, 0.02]]
+    errors = np.linalg.norm(seen - track, axis=1)
+    base = feedback(plan, holding=np.array([False, True, True, True]), errors=errors)
+    fb = replace(base, rollout=replace(base.rollout, object_positions_m=seen))
+    scale = 0.025 / 0.015
+    # resting rows: the height miss scaled so that 1.5 cm reads as freeze_m; the carried row keeps its 3-D error
+    np.testing.assert_allclose(
+        fb.done_errors_m(track, freeze_m=0.025, rest_m=0.015), [0.0, 0.01 * scale, errors[2], 0.02 * scale]
+    )
+    np.testing.assert_array_equal(fb.done_errors_m(track, freeze_m=0.025, rest_m=0.0), errors)
+    assert fb.solved_from(1, 0.025) and not fb.solved_from(1, 0.025, track_m=track, rest_m=0.015)
+    # a rollout of the whole plan has earlier subtasks' rows first: this plan's are its last 4
+    earlier = np.vstack([np.full((2, 3), 9.0), seen])
+    rollout = RolloutResult(
+        ee_positions_m=np.vstack([np.zeros((2, 3)), h.positions_m]),
+        object_positions_m=earlier,
+        holding=np.zeros(6, bool),
+        object_start_m=np.zeros(3),
+        object_final_m=np.zeros(3),
+        object_upright=True,
+    )
+    whole = replace(fb, rollout=rollout).done_errors_m(track, freeze_m=0.025, rest_m=0.015)
+    np.testing.assert_allclose(whole, [0.0, 0.01 * scale, errors[2], 0.02 * scale])
 
 
 class Knobs(Params):

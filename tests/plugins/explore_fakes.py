@@ -9,7 +9,7 @@ table where the gripper opens. Rewards are minus the cup's distance to the demon
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -113,6 +113,19 @@ class FakeWorld:
         return Feedback(
             plan=plan, rewards=rewards, object_error_m=err, holding=holding, object_lost=False, rollout=rollout
         )
+
+
+def raised_at_the_end(world: FakeWorld, plan: Plan, rise_m: float) -> Feedback:
+    """The world's feedback for ``plan`` with the object held ``rise_m`` above the demonstration's at the last row
+    and 4 mm beside it (a push whose hand rides high), its 3-D errors and rewards recomputed."""
+    fb = world.feedback(plan)
+    cup = fb.rollout.object_positions_m.copy()
+    cup[-1] = world.obj_track_m[plan.index[-1]] + [0.004, 0.0, rise_m]
+    holding = fb.holding.copy()
+    holding[-1] = True
+    rollout = replace(fb.rollout, object_positions_m=cup, object_final_m=cup[-1], holding=holding)
+    err = np.linalg.norm(cup - world.obj_track_m[plan.index], axis=1)
+    return replace(fb, rewards=-err, object_error_m=err, holding=holding, rollout=rollout)
 
 
 def run(explorer, world: FakeWorld, *, budget: int = 100) -> dict:

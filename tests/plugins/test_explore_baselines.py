@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptimizer, run
+from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptimizer, raised_at_the_end, run
 from viewil_explore.baselines import PriorReplay, UnifiedBO
 from viewil_explore.regions import grasp_box
 
@@ -88,6 +88,17 @@ def test_unified_bo_is_done_only_when_holding_and_every_task_row_is_close():
     for plan in out["plans"][:-1] if ex.done else out["plans"]:
         fb = world.feedback(plan)
         assert not (fb.holding[2] and np.all(fb.object_error_m[2:] < ex.params.freeze_m))
+
+
+@pytest.mark.parametrize("rest_m", [0.0, 0.015])
+def test_unified_bo_stops_on_the_split_explorers_rest_test(rest_m):
+    # an exact move prior whose placed cup is reported 2 cm above the demonstration's (3-D error 2.04 cm): done on
+    # freeze_m alone, not with the rest test the split explorers share (docs/decisions.md#split.rest_m)
+    world, problem = setup(noise=0.0, object_noise=0.0)
+    reg = Registry()
+    ex = reg.create("explorers", "unified-bo", problem, registry=reg, seed=0, rest_m=rest_m)
+    ex.tell(raised_at_the_end(world, ex.ask(), 0.02))
+    assert ex.done is (rest_m == 0.0)
 
 
 def test_ours_bo_grasp_starts_at_the_object_grasp_estimate_with_object_first():

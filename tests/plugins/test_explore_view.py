@@ -2,7 +2,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptimizer, run
+from explore_fakes import WORKSPACE, FakeWorld, RecordingRegistry, ScriptedOptimizer, raised_at_the_end, run
 from viewil_explore.grasp import CVTGraspSearch
 from viewil_explore.optimizers import BayesianOptimizer
 from viewil_explore.params import VIEWIL_DEPARTURES
@@ -408,6 +408,21 @@ def test_end_at_release_keeps_every_row_of_a_prior_that_never_opens():
     n = len(problem.subtask.prior)
     ex = view(problem, end_at_release=True)
     assert np.array_equal(ex.ask().index, np.arange(n))
+
+
+@pytest.mark.parametrize("rest_m", [0.0, 0.015])
+def test_with_rest_m_a_resting_row_passes_only_within_rest_m_of_the_demonstrations_height(rest_m):
+    # an exact move prior: its replay holds and places. Told that the cup ended 2 cm above the demonstration's (3-D
+    # error 2.04 cm, under freeze_m), the search is solved unless rest_m asks the resting cup for 1.5 cm in height
+    world, problem = setup(task="move", noise=0.0, seed=0, object_noise=0.0)
+    ex = view(problem, rest_m=rest_m)
+    ex.tell(raised_at_the_end(world, ex.ask(), 0.02))
+    assert ex.done is (rest_m == 0.0)
+    if rest_m:
+        # the lift row (the demonstrated cup 15 cm up, not resting) froze on its 3-D error alone
+        assert ex.task_search.frozen[0] and not ex.task_search.frozen[-1]
+        ex.tell(raised_at_the_end(world, ex.ask(), 0.012))
+        assert ex.done
 
 
 def test_without_correct_start_task_rows_start_at_the_prior():

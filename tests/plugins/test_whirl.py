@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 import torch
+from explore_fakes import FakeWorld as SplitFakeWorld
+from explore_fakes import raised_at_the_end
 from viewil_whirl.vae import CorrectionVAE
 from viewil_whirl.whirl import WhirlExplorer
 
@@ -203,6 +205,18 @@ def test_done_needs_the_object_held_at_g_plus_1_and_every_later_row_under_freeze
         ex.tell(_feedback(plan, -err, err, holding, lost=lost))
         assert ex.done is done, (holding, err, lost)
         assert (ex.solution is plan) is done
+
+
+@pytest.mark.parametrize("rest_m", [0.0, 0.015])
+def test_done_holds_a_resting_object_to_the_split_explorers_rest_test(rest_m):
+    # an exact move prior (the first plan is the prior itself) whose placed cup is reported 2 cm above the
+    # demonstration's, 2.04 cm in 3-D: done on freeze_m alone, not with rest_m (docs/decisions.md#split.rest_m)
+    cup = np.array([0.45, 0.05, 0.675])
+    world = SplitFakeWorld(task="move", cup_m=cup, goal_m=cup + [0.0, 0.2, 0.0])
+    problem = world.problem(noise_m=0.0, object_noise_m=0.0, rng=np.random.default_rng(0))
+    ex = WhirlExplorer(problem, registry=Registry(), seed=0, **FAST, rest_m=rest_m)
+    ex.tell(raised_at_the_end(world, ex.ask(), 0.02))
+    assert ex.done is (rest_m == 0.0)
 
 
 # determinism and randomness -----------------------------------------------------------------------------------------
